@@ -13,9 +13,24 @@ hardware (raw channels: counts and volts).  It owns
   thesis cracked printed springs with overshoot), a line-pressure limit
   (40 bar), a command watchdog, sensor sanity checks.
 
-Any violated limit latches a fault: the output is cut (set point 0 V,
-amplifier disabled) until :meth:`DriverCore.reset` succeeds, which it does
-only once the condition has cleared.
+The driver is a lifecycle (:class:`DriverState`, in the spirit of a ros2_control
+hardware component; ``docs/driver.md`` draws it):
+
+``UNCONFIGURED`` -> ``INACTIVE``
+    configure: the parameters validate (the :class:`DriverCore` constructor; an
+    invalid configuration raises and the node exits).  Output cut.
+``INACTIVE`` -> ``ACTIVE``
+    activate: the first finite motor command.  The output follows the commands
+    through the limits.
+``INACTIVE``/``ACTIVE`` -> ``FAULTED``
+    any violated limit latches a fault (logged once): the output is cut (set point
+    0 V, amplifier disabled) and stays cut, whatever the commands say.
+``FAULTED`` -> ``ACTIVE``
+    :meth:`DriverCore.reset`, which succeeds only once every fault condition has
+    cleared *and* the controller is sending (valid commands keep arriving while
+    FAULTED: they are observed, never applied).  The output then resumes from 0: the
+    held output is the cut one, and the current limit ramps up from 0 A over
+    ``restart_ramp_s``, so a wound-up controller cannot jerk the knee.
 """
 
 from __future__ import annotations
@@ -23,6 +38,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from enum import Enum
 from operator import itemgetter
 from typing import Any
 
@@ -73,8 +89,11 @@ DRIVER_SCHEMA = ParamSchema([
     ParamSpec('pressure_limit_pa', 40e5 + ATMOSPHERE_PA,
               'absolute line pressure beyond which the output is cut (40 bar gauge)',
               unit='Pa', lower=0.0, exclusive_lower=True),
-    ParamSpec('watchdog_periods', 20, 'control periods without a command before the '
-              'output is cut', unit='-', lower=1),
+    ParamSpec('watchdog_periods', 20, 'consecutive raw samples without a valid motor '
+              'command before the output is cut', unit='-', lower=1),
+    ParamSpec('restart_ramp_s', 0.2, 'after a reset the current limit ramps from 0 A to '
+              'its full value over this time (the output resumes from 0)', unit='s',
+              lower=0.0),
     ParamSpec('signal_limit_v', 10.5, 'an analog input beyond +/- this is out of range '
               '(broken wire, saturated amplifier)', unit='V', lower=0.0, exclusive_lower=True),
     ParamSpec('max_encoder_step_rad', 0.5, 'largest plausible change of an encoder angle '
@@ -129,27 +148,58 @@ CUT = Actuation(setpoint_v=0.0, enable=False, motor_torque_nm=0.0, current_a=0.0
                 saturated=False)
 
 
+class DriverState(str, Enum):
+    """Lifecycle states of the driver (see the module docstring for the transitions)."""
+
+    UNCONFIGURED = 'UNCONFIGURED'
+    """Parameters not (yet) validated; the node only, output cut."""
+    INACTIVE = 'INACTIVE'
+    """Configured, no motor command applied yet; output cut."""
+    ACTIVE = 'ACTIVE'
+    """Commands go to the amplifier through every limit."""
+    FAULTED = 'FAULTED'
+    """A limit latched; output cut until a successful :meth:`DriverCore.reset`."""
+
+
 class DriverCore:
-    """Calibration, limits, watchdog and latched faults of the bench driver.
+    """Calibration, limits, watchdog and the fault lifecycle of the bench driver.
 
     Parameters
     ----------
     config
-        Values for :data:`DRIVER_SCHEMA` (missing keys take defaults).
+        Values for :data:`DRIVER_SCHEMA` (missing keys take defaults).  Building the
+        core is the *configure* transition: it starts ``INACTIVE``.
+
+    Attributes
+    ----------
+    state : DriverState
+    fault : str or None
+        Reason of the latched fault (the first one), None unless ``FAULTED``.
+    periods_without_command : int
+        Raw samples since the last valid motor command (the watchdog's count).
     """
 
     def __init__(self, config: Mapping[str, Any] | None = None) -> None:
         self.config = DRIVER_SCHEMA.resolve(config)
         self._d = kernel.config_vector(self.config)
         self._last_vector: list[float] | None = None
+        self.state = DriverState.INACTIVE
         self.fault: str | None = None
         self.fault_stamp_s: float | None = None
-        self.missed_periods = 0
+        self.periods_without_command = 0
         self.last: Measurement | None = None
         self.last_actuation = CUT
-        self._condition: str | None = None
+        self._sensor_condition: str | None = None
+        self._command_condition: str | None = None
+        self._commands_since_fault = 0
+        self._ramp_from_s: float | None = None
+        self._new_faults: list[str] = []
         self.samples = 0
         self.faults_total = 0
+        self.commands_observed_faulted = 0
+        """Valid commands that arrived while FAULTED (observed, not applied)."""
+        self.saturated_total = 0
+        """Commands clipped by the current limit (or the restart ramp)."""
 
     # -------------------------------------------------------------- sensors
     def process_sample(self, raw: Sequence[float], stamp_s: float) -> Measurement:
@@ -157,13 +207,16 @@ class DriverCore:
 
         Sanity and limit checks run on every sample; a violation latches a
         fault (see :attr:`fault`) but the measurement is still returned so it
-        can be published and recorded.
+        can be published and recorded.  Every sample also advances the command
+        watchdog: after ``watchdog_periods`` samples without a valid command an
+        ``ACTIVE`` driver latches.
         """
         n_channels = len(contract.RAW_SENSOR_CHANNELS)
         values = [float(v) for v in raw]
+        shape_problem = None
         if len(values) != n_channels:
-            self._set_condition(f'raw sample has {len(values)} channels, expected '
-                                f'{n_channels}', stamp_s)
+            shape_problem = (f'raw sample has {len(values)} channels, expected '
+                             f'{n_channels}')
             values = (values + [math.nan] * n_channels)[:n_channels]
         vector = [0.0] * kernel.NM
         kernel.calibrate(self._d, values, vector)
@@ -171,26 +224,32 @@ class DriverCore:
         if prev is not None:
             kernel.filter_velocities(self._d, self._last_vector, vector, stamp_s - prev.stamp_s)
         m = Measurement(stamp_s, *_MEASUREMENT_FIELDS(vector))
-        self._check(values, m, prev)
+        self._sensor_condition = shape_problem or self._check(values, m, prev)
+        if self._sensor_condition is not None:
+            self.latch(self._sensor_condition, stamp_s)
         self.last = m
         self._last_vector = vector
         self.samples += 1
+        self.periods_without_command += 1
+        if (self.state is DriverState.ACTIVE
+                and self.periods_without_command > self.config['watchdog_periods']):
+            self.latch(f'command watchdog: no valid motor command for '
+                       f'{self.periods_without_command - 1} periods', stamp_s)
         return m
 
-    def _check(self, values: list[float], m: Measurement, prev: Measurement | None) -> None:
+    def _check(self, values: list[float], m: Measurement, prev: Measurement | None
+               ) -> str | None:
+        """The first violated sensor condition of a sample, or None."""
         c = self.config
         for name, value in zip(contract.RAW_SENSOR_CHANNELS, values):
             if not math.isfinite(value):
-                self._set_condition(f'sensor {name} reads {value}', m.stamp_s)
-                return
+                return f'sensor {name} reads {value}'
         if prev is not None and m.stamp_s <= prev.stamp_s:
-            self._set_condition(f'stale sensor sample: stamp {m.stamp_s:.6f} s does not '
-                                f'advance past {prev.stamp_s:.6f} s', m.stamp_s)
-            return
+            return (f'stale sensor sample: stamp {m.stamp_s:.6f} s does not '
+                    f'advance past {prev.stamp_s:.6f} s')
         for name, value in zip(contract.RAW_SENSOR_CHANNELS[3:], values[3:]):
             if abs(value) > c['signal_limit_v']:
-                self._set_condition(f'sensor {name} out of range: {value:.3f} V', m.stamp_s)
-                return
+                return f'sensor {name} out of range: {value:.3f} V'
         if prev is not None:
             for label, step, limit in (
                     ('motor encoder', m.motor_angle_rad - prev.motor_angle_rad,
@@ -200,79 +259,120 @@ class DriverCore:
                     ('output encoder', m.output_angle_rad - prev.output_angle_rad,
                      c['max_encoder_step_rad'])):
                 if abs(step) > limit:
-                    self._set_condition(f'{label} jumped {step:.3f} rad in one period '
-                                        '(glitch)', m.stamp_s)
-                    return
+                    return f'{label} jumped {step:.3f} rad in one period (glitch)'
         if abs(m.spring_torque_nm) > c['spring_torque_limit_nm']:
-            self._set_condition(f'spring torque {m.spring_torque_nm:.1f} N·m beyond the '
-                                f'{c["spring_torque_limit_nm"]:.1f} N·m limit', m.stamp_s)
-            return
+            return (f'spring torque {m.spring_torque_nm:.1f} N·m beyond the '
+                    f'{c["spring_torque_limit_nm"]:.1f} N·m limit')
         p_max = max(m.pressure_a_pa, m.pressure_b_pa)
         if p_max > c['pressure_limit_pa']:
-            self._set_condition(f'line pressure {p_max / 1e5:.1f} bar beyond the '
-                                f'{c["pressure_limit_pa"] / 1e5:.1f} bar limit', m.stamp_s)
-            return
-        self._condition = None
+            return (f'line pressure {p_max / 1e5:.1f} bar beyond the '
+                    f'{c["pressure_limit_pa"] / 1e5:.1f} bar limit')
+        return None
 
-    def _set_condition(self, reason: str, stamp_s: float) -> None:
-        self._condition = reason
-        self.latch(reason, stamp_s)
+    def sensors_stale(self, age_s: float) -> None:
+        """No raw sample for ``age_s`` of wall time: latch (cleared by the next good sample)."""
+        self._sensor_condition = f'stale sensors: no raw sample for {age_s:.2f} s'
+        self.latch(self._sensor_condition, self.last.stamp_s if self.last else 0.0)
 
-    def latch(self, reason: str, stamp_s: float) -> None:
-        """Latch a fault (the first reason is kept until a successful reset)."""
-        if self.fault is None:
-            self.fault = reason
-            self.fault_stamp_s = stamp_s
-            self.faults_total += 1
+    def latch(self, reason: str, stamp_s: float) -> bool:
+        """Latch a fault (the first reason is kept until a successful reset).
+
+        Returns whether this call latched it (False: already ``FAULTED``).
+        """
+        if self.state is DriverState.FAULTED:
+            return False
+        self.state = DriverState.FAULTED
+        self.fault = reason
+        self.fault_stamp_s = stamp_s
+        self.faults_total += 1
+        self._commands_since_fault = 0
+        self.last_actuation = CUT
+        self._new_faults.append(reason)
+        return True
+
+    def take_new_faults(self) -> list[str]:
+        """Reasons of the faults latched since the last call (each reported once)."""
+        out, self._new_faults = self._new_faults, []
+        return out
 
     # -------------------------------------------------------------- command
     def command(self, motor_torque_nm: float) -> Actuation:
         """Turn a motor-shaft torque command (N·m) into the amplifier output.
 
-        Resets the watchdog.  While a fault is latched the output is cut.
+        A finite command is the controller's sign of life: it resets the watchdog in
+        every state.  ``INACTIVE`` -> ``ACTIVE`` on the first one.  While ``FAULTED``
+        the command is observed, never applied: the output stays cut.  A non-finite
+        command latches a fault; the condition clears with the next finite one.
         """
-        self.missed_periods = 0
+        stamp = self.last.stamp_s if self.last else 0.0
         if not math.isfinite(motor_torque_nm):
-            stamp = self.last.stamp_s if self.last else 0.0
-            self.latch(f'motor command is {motor_torque_nm}', stamp)
-        if self.fault is not None:
-            self.last_actuation = CUT
+            self._command_condition = f'motor command is {motor_torque_nm}'
+            self.latch(self._command_condition, stamp)
             return CUT
+        self._command_condition = None
+        self.periods_without_command = 0
+        if self.state is DriverState.FAULTED:
+            self._commands_since_fault += 1
+            self.commands_observed_faulted += 1
+            return CUT
+        self.state = DriverState.ACTIVE
         self.last_actuation = self._actuation(motor_torque_nm)
+        if self.last_actuation.saturated:
+            self.saturated_total += 1
         return self.last_actuation
 
     def _actuation(self, motor_torque_nm: float) -> Actuation:
         setpoint_v, current_a, torque_nm, saturated = kernel.actuate(self._d, motor_torque_nm)
+        if self._ramp_from_s is not None:  # soft restart after a reset
+            ramp_s = self.config['restart_ramp_s']
+            now_s = self.last.stamp_s if self.last else self._ramp_from_s
+            share = (now_s - self._ramp_from_s) / ramp_s if ramp_s > 0.0 else 1.0
+            if share >= 1.0:
+                self._ramp_from_s = None
+            else:
+                limit = max(share, 0.0) * self._d[kernel.D_CURRENT_LIMIT]
+                if abs(current_a) > limit:
+                    current_a = math.copysign(limit, current_a)
+                    setpoint_v = current_a / self._d[kernel.D_GAIN]
+                    torque_nm = current_a * self._d[kernel.D_KT]
+                    saturated = True
         return Actuation(setpoint_v=setpoint_v, enable=True, motor_torque_nm=torque_nm,
                          current_a=current_a, saturated=saturated)
 
     def missed_period(self) -> Actuation:
-        """A control period passed without a command: hold, or cut after the watchdog."""
-        self.missed_periods += 1
-        if self.missed_periods >= self.config['watchdog_periods']:
-            stamp = self.last.stamp_s if self.last else 0.0
-            self.latch(f'command watchdog: no motor command for {self.missed_periods} '
-                        'periods', stamp)
-        if self.fault is not None:
+        """A sample answered without a command: hold the last output (cut unless ACTIVE).
+
+        The watchdog counts samples (:meth:`process_sample`), so holding does not.
+        """
+        if self.state is not DriverState.ACTIVE:
             self.last_actuation = CUT
         return self.last_actuation
 
     # ---------------------------------------------------------------- reset
+    def conditions(self) -> list[str]:
+        """Why a reset would be refused now (empty: it would succeed)."""
+        out = [c for c in (self._sensor_condition, self._command_condition) if c]
+        if self.state is DriverState.FAULTED and self._commands_since_fault == 0:
+            out.append('no valid motor command has arrived since the fault')
+        elif self.periods_without_command > self.config['watchdog_periods']:
+            out.append(f'no valid motor command for {self.periods_without_command} periods')
+        return out
+
     def reset(self) -> tuple[bool, str]:
-        """Clear a latched fault if its condition has gone; return (success, message)."""
-        if self.fault is None:
-            return True, 'no fault latched'
-        if self._condition is not None:
-            return False, f'fault condition still present: {self._condition}'
-        if self.missed_periods >= self.config['watchdog_periods']:
-            return False, 'fault condition still present: no motor command is arriving'
+        """``FAULTED`` -> ``ACTIVE`` once every condition has cleared; (success, message).
+
+        The output stays cut until the next command, which is applied through the
+        restart ramp (from 0 A).
+        """
+        if self.state is not DriverState.FAULTED:
+            return True, f'no fault latched (state {self.state.value})'
+        present = self.conditions()
+        if present:
+            return False, 'fault condition still present: ' + '; '.join(present)
         old = self.fault
+        self.state = DriverState.ACTIVE
         self.fault = None
         self.fault_stamp_s = None
-        self.missed_periods = 0
-        return True, f'fault cleared ({old})'
-
-    @property
-    def state(self) -> str:
-        """'OK' or 'FAULT'."""
-        return 'OK' if self.fault is None else 'FAULT'
+        self.last_actuation = CUT
+        self._ramp_from_s = self.last.stamp_s if self.last else 0.0
+        return True, f'fault cleared ({old}); output resumes from 0'

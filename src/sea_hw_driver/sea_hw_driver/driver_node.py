@@ -13,9 +13,16 @@ with its stamp (an open-loop sequencer publishes one period ahead).
 If the controller does not answer a
 sample within ``answer_timeout_s`` (wall clock), the driver answers itself
 (holding the last output) and counts a missed period; after
-``watchdog_periods`` of them the output is cut and a fault latched.  Faults
-are cleared only through the ``/sea/driver/reset`` (std_srvs/Trigger)
-service.  ``/diagnostics`` is published at 1 Hz of wall time.
+``watchdog_periods`` samples without a valid command the output is cut and a
+fault latched.
+
+The lifecycle (INACTIVE, ACTIVE, FAULTED: :class:`~sea_hw_driver.core.DriverState`,
+``docs/driver.md``) lives in the core.  While FAULTED every sample is answered at
+once with the cut output, and the controller's commands are still read: they are
+the evidence that it is alive, which ``/sea/driver/reset`` (std_srvs/Trigger)
+needs besides every fault condition having cleared.  Each latched fault is logged
+once at ERROR; ``/diagnostics`` (1 Hz of wall time) shows the state, the fault and
+what still blocks a reset.
 
 All parameters are read-only once the driver runs (``ros2 param describe``
 shows each one's unit and range): a calibration or a safety limit cannot be
@@ -33,7 +40,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import FluidPressure, JointState
 from std_srvs.srv import Trigger
 
-from sea_hw_driver.core import DRIVER_SCHEMA, Actuation, DriverCore, Measurement
+from sea_hw_driver.core import DRIVER_SCHEMA, Actuation, DriverCore, DriverState, Measurement
 from sea_msgs_py import contract, messages
 from sea_msgs_py.node import (
     CONTROL_QOS,
@@ -72,7 +79,6 @@ class HardwareDriverNode(Node):
         self._answered: tuple[int, Actuation] | None = None
         self._early = StampedBuffer()  # commands that came before their sample
         self._last_sample_wall = time.monotonic()
-        self._stale_reported = False
         self.missed_total = 0
 
         pub = self.create_publisher
@@ -99,32 +105,29 @@ class HardwareDriverNode(Node):
     def _on_raw(self, msg: JointState) -> None:
         stamp = messages.stamp_ns(msg.header.stamp)
         self._last_sample_wall = time.monotonic()
-        self._stale_reported = False
         if self._answered is not None and stamp == self._answered[0]:
             self._send(stamp, self._answered[1])  # a re-sent sample: same answer
             return
         if stamp == self._pending_ns:
             return
         if self._pending_ns is not None:  # the previous sample was never answered
+            self.missed_total += 1
             self._send(self._pending_ns, self.core.missed_period())
         try:
             raw = messages.read_raw(msg, contract.RAW_SENSOR_CHANNELS)
         except ValueError as exc:
             raw = [float('nan')] * len(contract.RAW_SENSOR_CHANNELS)
             self.get_logger().error(str(exc))
-        fault_before = self.core.fault
         m = self.core.process_sample(raw, stamp * 1e-9)
         self._publish_measurement(stamp, m)
-        if self.core.fault is not None:
-            if fault_before is None:
-                self.get_logger().error(f'FAULT: {self.core.fault} -> output cut')
-            self._send(stamp, self.core.missed_period())
-            return
-        if self._early.has(stamp):
+        if self._early.has(stamp):  # commanded ahead (open loop): apply, or observe
             self._send(stamp, self.core.command(self._early.at(stamp)))
-            return
-        self._pending_ns = stamp
-        self._pending_since = time.monotonic()
+        elif self.core.state is DriverState.FAULTED:
+            self._send(stamp, self.core.missed_period())  # cut, at once: no waiting
+        else:
+            self._pending_ns = stamp
+            self._pending_since = time.monotonic()
+        self._report_faults()
 
     def _on_command(self, msg: JointState) -> None:
         try:
@@ -133,16 +136,19 @@ class HardwareDriverNode(Node):
             self.get_logger().error(f'bad motor command: {exc}')
             return
         stamp = messages.stamp_ns(msg.header.stamp)
-        if self._answered is not None and stamp <= self._answered[0]:
-            return  # for a sample already answered (a controller re-sending): stale
         pending = self._pending_ns
         if pending is not None and stamp <= pending:  # the answer to the waiting sample
             self._send(pending, self.core.command(torque))
-            return
-        # stamped for a sample still to come (a sequencer driving open loop, ahead)
-        self._early.push(stamp, torque)
-        if pending is not None and self._early.has(pending):
-            self._send(pending, self.core.command(self._early.at(pending)))
+        elif self._answered is not None and stamp <= self._answered[0]:
+            # for a sample already answered: while FAULTED it is the evidence that the
+            # controller is alive (observed, never applied); otherwise a stale re-send
+            if self.core.state is DriverState.FAULTED:
+                self.core.command(torque)
+        else:  # stamped for a sample still to come (a sequencer driving open loop, ahead)
+            self._early.push(stamp, torque)
+            if pending is not None and self._early.has(pending):
+                self._send(pending, self.core.command(self._early.at(pending)))
+        self._report_faults()
 
     def _send(self, stamp: int, actuation: Actuation) -> None:
         self._raw_pub.publish(messages.make_raw_command(stamp, actuation.setpoint_v,
@@ -150,6 +156,12 @@ class HardwareDriverNode(Node):
         self._answered = (stamp, actuation)
         if stamp == self._pending_ns:
             self._pending_ns = None
+
+    def _report_faults(self) -> None:
+        """Every latched fault at ERROR, once, with its reason."""
+        for reason in self.core.take_new_faults():
+            self.get_logger().error(f'FAULT latched: {reason} -> output cut (0 V, '
+                                    'amplifier disabled) until /sea/driver/reset')
 
     def _check_deadlines(self) -> None:
         now = time.monotonic()
@@ -160,12 +172,10 @@ class HardwareDriverNode(Node):
                                    f'within {self._answer_timeout_s:g} s: output held',
                                    throttle_duration_sec=5.0)
             self._send(self._pending_ns, self.core.missed_period())
-        if (self.core.last is not None and not self._stale_reported
-                and now - self._last_sample_wall > self._sensor_timeout_s):
-            self._stale_reported = True
-            self.core.latch(f'stale sensors: no raw sample for '
-                            f'{now - self._last_sample_wall:.1f} s', self.core.last.stamp_s)
-            self.get_logger().error(f'FAULT: {self.core.fault}')
+        age_s = now - self._last_sample_wall
+        if self.core.last is not None and age_s > self._sensor_timeout_s:
+            self.core.sensors_stale(age_s)  # re-stated while it lasts: a reset stays refused
+            self._report_faults()
 
     # -------------------------------------------------------- contract side
     def _publish_measurement(self, stamp: int, m: Measurement) -> None:
@@ -190,20 +200,29 @@ class HardwareDriverNode(Node):
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:
         response.success, response.message = self.core.reset()
-        self.get_logger().info(f'reset requested: {response.message}')
+        if response.success:
+            self.get_logger().info(f'reset: {response.message}')
+        else:
+            self.get_logger().warn(f'reset refused: {response.message}')
         return response
 
     def _publish_diagnostics(self) -> None:
         core = self.core
         m = core.last
         level = 'OK' if core.fault is None else 'ERROR'
-        message = 'running' if core.fault is None else f'FAULT: {core.fault}'
+        message = {DriverState.ACTIVE: 'running',
+                   DriverState.INACTIVE: 'inactive: output cut until the first motor command',
+                   }.get(core.state, f'FAULT: {core.fault}')
         if m is None and core.fault is None:
             level, message = 'WARN', 'no raw sample received yet'
-        values = {'state': core.state, 'fault': core.fault or '',
-                  'samples': core.samples, 'missed_periods': core.missed_periods,
+        values = {'state': core.state.value, 'fault': core.fault or '',
+                  'reset_blocked_by': '; '.join(core.conditions()) if core.fault else '',
+                  'samples': core.samples,
+                  'periods_without_command': core.periods_without_command,
                   'missed_periods_total': self.missed_total,
                   'faults_total': core.faults_total,
+                  'commands_observed_faulted': core.commands_observed_faulted,
+                  'saturated_total': core.saturated_total,
                   'setpoint_v': core.last_actuation.setpoint_v,
                   'enable': core.last_actuation.enable}
         if m is not None:

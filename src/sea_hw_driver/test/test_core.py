@@ -82,17 +82,19 @@ def test_pressure_limit():
 
 
 def test_watchdog_holds_then_cuts():
+    """As the node drives the core: samples keep coming, commands stop."""
     core = DriverCore({'watchdog_periods': 5})
     feed(core)
     held = core.command(0.2)
-    for _ in range(4):
-        assert core.missed_period() == held
-    assert core.fault is None
-    cut = core.missed_period()
-    assert not cut.enable and 'watchdog' in core.fault
-    ok, _ = core.reset()
-    assert not ok  # commands still missing
-    core.command(0.1)
+    for i in range(5):  # five samples without a command: the output is held
+        core.process_sample(raw(), (i + 1) * 1e-3)
+        assert core.missed_period() == held and core.fault is None
+    core.process_sample(raw(), 6e-3)  # the sixth: cut
+    assert 'watchdog' in core.fault and 'for 5 periods' in core.fault
+    assert not core.missed_period().enable
+    assert core.reset()[0] is False  # still no command
+    core.process_sample(raw(), 7e-3)
+    assert not core.command(0.1).enable  # observed while FAULTED, not applied
     assert core.reset()[0]
 
 
