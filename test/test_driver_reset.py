@@ -1,0 +1,140 @@
+"""Issue 12.1: a latched driver fault is reset through the real service, in real processes.
+
+plant_sim (thesis_sim, fixed output), hw_driver and torque_controller run as separate
+processes in lockstep; this test process publishes the torque reference and calls
+``/sea/driver/reset`` (std_srvs/Trigger).  Two fault classes:
+
+* **spring limit** (the driver's limit lowered to 25 N·m): a 40 N·m reference trips it;
+  the output is cut in the very sample that crossed the limit; with the reference back
+  at 10 N·m the reset succeeds and the spring tracks 10 N·m again.
+* **command watchdog**: the controller process is killed; after ``watchdog_periods``
+  samples the output is cut; the reset is refused while no command arrives; a restarted
+  controller's commands are observed, the reset succeeds, and motion resumes from 0.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import rclpy
+from bench_probe import BenchProbe, series
+from std_srvs.srv import Trigger
+
+from sea_experiments import bench
+from sea_experiments.graph import ros_args
+from sea_experiments.launch_bench import start_simulated_bench
+from sea_msgs_py import contract
+
+LIMIT_NM = 25.0
+WATCHDOG_PERIODS = 20
+TRACK_NM = 10.0
+
+
+class ResetProbe(BenchProbe):
+    """A bench probe whose reference can be changed, with a reset client."""
+
+    def __init__(self) -> None:
+        self.target_nm = TRACK_NM
+        super().__init__(lambda t: self.target_nm)
+        self.reset_client = self.create_client(Trigger, contract.SERVICE_DRIVER_RESET)
+
+    def reset(self, timeout_s: float = 10.0) -> Trigger.Response:
+        assert self.reset_client.wait_for_service(timeout_sec=timeout_s)
+        future = self.reset_client.call_async(Trigger.Request())
+        assert self.spin_until(future.done, timeout_s)
+        return future.result()
+
+    def settle(self, sim_s: float, timeout_s: float = 120.0) -> None:
+        end = self.sim_time_s + sim_s
+        assert self.spin_until(lambda: self.sim_time_s >= end, timeout_s), \
+            f'lockstep stalled at {self.sim_time_s:.3f} s'
+
+    def fault(self) -> str:
+        return self.driver_status[-1][2] if self.driver_status else ''
+
+    def wait_fault(self, words: str, timeout_s: float = 30.0) -> str:
+        assert self.spin_until(lambda: words in self.fault(), timeout_s), \
+            f'no {words!r} fault; driver said {self.driver_status[-3:]}'
+        return self.fault()
+
+    def enabled_after(self, stamp_ns: int) -> np.ndarray:
+        return np.array([e for s, _, e in self.raw_cmd if s > stamp_ns])
+
+
+@pytest.fixture
+def probe():
+    rclpy.init()
+    node = ResetProbe()
+    yield node
+    node.destroy_node()
+    rclpy.shutdown()
+
+
+def mean_spring_after(probe: ResetProbe, t0_s: float, t1_s: float) -> float:
+    t, spring = series(probe.spring)
+    window = (t > t0_s) & (t < t1_s)
+    assert window.any()
+    return float(spring[window].mean())
+
+
+def test_spring_limit_and_watchdog_faults_reset_through_the_service(graph, probe):
+    plant = bench.bench_plant('thesis_sim', overrides={'output.mode': 'fixed'})
+    files = start_simulated_bench(
+        graph, plant, controller={'kp': 1.3, 'ki_per_s': 0.3, 'feedback': 'spring'},
+        driver={'spring_torque_limit_nm': LIMIT_NM, 'watchdog_periods': WATCHDOG_PERIODS,
+                'answer_timeout_s': 0.05})
+    probe.settle(1.0, timeout_s=150)
+    assert probe.fault() == ''
+    assert mean_spring_after(probe, 0.6, 1.0) == pytest.approx(TRACK_NM, abs=3.0)
+
+    # ---- spring limit: trip, cut in the same sample, reset once the torque is back
+    probe.target_nm = 40.0
+    fault = probe.wait_fault('spring torque')
+    assert f'{LIMIT_NM:.1f} N·m limit' in fault
+    t, spring = series(probe.spring)
+    over_ns = int(round(t[np.argmax(np.abs(spring) > LIMIT_NM)] * 1e9))
+    cut = [(s, v, e) for s, v, e in probe.raw_cmd if s >= over_ns]
+    assert cut[0][0] == over_ns and cut[0][1] == 0.0 and cut[0][2] == 0.0, cut[:3]
+    probe.target_nm = TRACK_NM
+    probe.settle(0.5)
+    assert all(e == 0.0 for e in probe.enabled_after(over_ns))  # held cut, nothing by itself
+    # cut, the spring and the actuator's inertia ring on: a reset is refused while the
+    # spring still swings past the limit, and succeeds once it has decayed
+    for _ in range(100):
+        answer = probe.reset()
+        if answer.success:
+            break
+        assert 'spring torque' in answer.message, answer.message
+        probe.settle(0.1)
+    assert answer.success, answer.message
+    reset_ns = probe.t_clock_ns
+    print(f'spring limit: reset accepted {(reset_ns - over_ns) * 1e-9:.2f} s after the trip')
+    probe.settle(1.5)
+    assert probe.enabled_after(reset_ns + 10_000_000).min() == 1.0
+    assert mean_spring_after(probe, reset_ns * 1e-9 + 1.0, probe.sim_time_s) == \
+        pytest.approx(TRACK_NM, abs=3.0)
+
+    # ---- watchdog: kill the controller, refused reset, restart it, reset, motion resumes
+    graph.nodes['torque_controller'].kill()
+    killed_ns = probe.t_clock_ns
+    fault = probe.wait_fault('watchdog')
+    refused = probe.reset()
+    assert not refused.success and 'no valid motor command' in refused.message
+    probe.settle(0.5)  # the plant runs on (answered at once, cut): still refused
+    assert not probe.reset().success
+    last_enabled = max(s for s, _, e in probe.raw_cmd if e == 1.0)
+    periods = round((last_enabled - killed_ns) / 1e6)
+    assert 1 <= periods <= WATCHDOG_PERIODS + 2, periods  # sent ahead of the kill count
+    print(f'watchdog: output cut {periods} periods after the controller was killed')
+    graph.start_bench('torque_controller', ros_args(params_file=files['torque_controller']))
+    assert probe.spin_until(lambda: probe.reset().success, timeout_s=60), \
+        'reset never succeeded after the controller came back'
+    reset_ns = probe.t_clock_ns
+    probe.settle(1.5)
+    enabled = probe.enabled_after(reset_ns + 10_000_000)
+    assert enabled.size and enabled.min() == 1.0
+    assert mean_spring_after(probe, reset_ns * 1e-9 + 1.0, probe.sim_time_s) == \
+        pytest.approx(TRACK_NM, abs=3.0)
+    graph.check_alive()
+    log = graph.nodes['hw_driver'].log()
+    assert log.count('FAULT latched') == 2, log[-2000:]
