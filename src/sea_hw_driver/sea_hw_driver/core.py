@@ -91,6 +91,9 @@ DRIVER_SCHEMA = ParamSchema([
               unit='Pa', lower=0.0, exclusive_lower=True),
     ParamSpec('watchdog_periods', 20, 'consecutive raw samples without a valid motor '
               'command before the output is cut', unit='-', lower=1),
+    ParamSpec('watchdog_timeout_s', 0.02, 'realtime: wall-time age of the last valid motor '
+              'command beyond which the output is cut', unit='s', lower=0.0,
+              exclusive_lower=True),
     ParamSpec('restart_ramp_s', 0.2, 'after a reset the current limit ramps from 0 A to '
               'its full value over this time (the output resumes from 0)', unit='s',
               lower=0.0),
@@ -148,6 +151,56 @@ CUT = Actuation(setpoint_v=0.0, enable=False, motor_torque_nm=0.0, current_a=0.0
                 saturated=False)
 
 
+def read_raw_sample(names: Sequence[str], values: Sequence[float]
+                    ) -> tuple[list[float], str | None, tuple[str, ...]]:
+    """A raw sample by channel name: (values in ``RAW_SENSOR_CHANNELS`` order, problem, unknown).
+
+    Parameters
+    ----------
+    names, values
+        The message's channel names and values (``JointState.name``, ``.position``).
+
+    Returns
+    -------
+    raw
+        One value per ``contract.RAW_SENSOR_CHANNELS``; NaN for a missing channel.
+    problem
+        None, or what is wrong, naming the channels: missing, without a value, or
+        given twice.
+    unknown
+        Names that are not sensor channels (ignored).
+    """
+    channels = contract.RAW_SENSOR_CHANNELS
+    index: dict[str, int] = {}
+    twice: list[str] = []
+    for i, name in enumerate(names):
+        if name in index:
+            twice.append(name)
+        index.setdefault(name, i)
+    raw, missing, no_value = [], [], []
+    for channel in channels:
+        i = index.get(channel)
+        if i is None:
+            missing.append(channel)
+        elif i >= len(values):
+            no_value.append(channel)
+        else:
+            raw.append(float(values[i]))
+            continue
+        raw.append(math.nan)
+    parts = []
+    if missing:
+        parts.append('lacks channel ' + ', '.join(f"'{c}'" for c in missing))
+    if no_value:
+        parts.append(f'has {len(names)} names but {len(values)} values: no value for '
+                     + ', '.join(f"'{c}'" for c in no_value))
+    if twice:
+        parts.append('names ' + ', '.join(f"'{c}'" for c in twice) + ' twice')
+    unknown = tuple(n for n in dict.fromkeys(names) if n not in channels)
+    problem = ('malformed raw sample: ' + '; '.join(parts)) if parts else None
+    return raw, problem, unknown
+
+
 class DriverState(str, Enum):
     """Lifecycle states of the driver (see the module docstring for the transitions)."""
 
@@ -192,6 +245,9 @@ class DriverCore:
         self._sensor_condition: str | None = None
         self._command_condition: str | None = None
         self._commands_since_fault = 0
+        self._last_command_wall_s: float | None = None
+        self.command_age_s = 0.0
+        """Wall-time age of the last valid command at the last :meth:`check_command_age`."""
         self._ramp_from_s: float | None = None
         self._new_faults: list[str] = []
         self.samples = 0
@@ -202,12 +258,15 @@ class DriverCore:
         """Commands clipped by the current limit (or the restart ramp)."""
 
     # -------------------------------------------------------------- sensors
-    def process_sample(self, raw: Sequence[float], stamp_s: float) -> Measurement:
+    def process_sample(self, raw: Sequence[float], stamp_s: float,
+                       problem: str | None = None) -> Measurement:
         """Convert one raw sample (order of ``contract.RAW_SENSOR_CHANNELS``).
 
         Sanity and limit checks run on every sample; a violation latches a
         fault (see :attr:`fault`) but the measurement is still returned so it
-        can be published and recorded.  Every sample also advances the command
+        can be published and recorded.  ``problem``: what was wrong with the
+        message itself (:func:`read_raw_sample`), the fault's reason if given.
+        Every sample also advances the command
         watchdog: after ``watchdog_periods`` samples without a valid command an
         ``ACTIVE`` driver latches.
         """
@@ -224,7 +283,7 @@ class DriverCore:
         if prev is not None:
             kernel.filter_velocities(self._d, self._last_vector, vector, stamp_s - prev.stamp_s)
         m = Measurement(stamp_s, *_MEASUREMENT_FIELDS(vector))
-        self._sensor_condition = shape_problem or self._check(values, m, prev)
+        self._sensor_condition = problem or shape_problem or self._check(values, m, prev)
         if self._sensor_condition is not None:
             self.latch(self._sensor_condition, stamp_s)
         self.last = m
@@ -296,13 +355,15 @@ class DriverCore:
         return out
 
     # -------------------------------------------------------------- command
-    def command(self, motor_torque_nm: float) -> Actuation:
+    def command(self, motor_torque_nm: float, wall_s: float | None = None) -> Actuation:
         """Turn a motor-shaft torque command (N·m) into the amplifier output.
 
-        A finite command is the controller's sign of life: it resets the watchdog in
-        every state.  ``INACTIVE`` -> ``ACTIVE`` on the first one.  While ``FAULTED``
-        the command is observed, never applied: the output stays cut.  A non-finite
-        command latches a fault; the condition clears with the next finite one.
+        ``wall_s``: arrival time on a monotonic wall clock, s (realtime mode, for
+        :meth:`check_command_age`).  A finite command is the controller's sign of
+        life: it resets the watchdog in every state.  ``INACTIVE`` -> ``ACTIVE`` on
+        the first one.  While ``FAULTED`` the command is observed, never applied: the
+        output stays cut.  A non-finite command latches a fault; the condition clears
+        with the next finite one.
         """
         stamp = self.last.stamp_s if self.last else 0.0
         if not math.isfinite(motor_torque_nm):
@@ -311,6 +372,9 @@ class DriverCore:
             return CUT
         self._command_condition = None
         self.periods_without_command = 0
+        if wall_s is not None:
+            self._last_command_wall_s = wall_s
+            self.command_age_s = 0.0
         if self.state is DriverState.FAULTED:
             self._commands_since_fault += 1
             self.commands_observed_faulted += 1
@@ -339,6 +403,22 @@ class DriverCore:
         return Actuation(setpoint_v=setpoint_v, enable=True, motor_torque_nm=torque_nm,
                          current_a=current_a, saturated=saturated)
 
+    def check_command_age(self, wall_s: float) -> None:
+        """Realtime watchdog: latch if the last valid command is older than ``watchdog_timeout_s``.
+
+        Only commands given with ``wall_s`` count; lockstep runs never call this (the
+        simulated bench waits for the controller).
+        """
+        if self._last_command_wall_s is None:
+            return
+        self.command_age_s = wall_s - self._last_command_wall_s
+        limit_s = self.config['watchdog_timeout_s']
+        if self.state is DriverState.ACTIVE and self.command_age_s > limit_s:
+            stamp = self.last.stamp_s if self.last else 0.0
+            self.latch(f'command watchdog: last valid motor command '
+                       f'{self.command_age_s * 1e3:.1f} ms ago (limit {limit_s * 1e3:g} ms)',
+                       stamp)
+
     def missed_period(self) -> Actuation:
         """A sample answered without a command: hold the last output (cut unless ACTIVE).
 
@@ -356,6 +436,8 @@ class DriverCore:
             out.append('no valid motor command has arrived since the fault')
         elif self.periods_without_command > self.config['watchdog_periods']:
             out.append(f'no valid motor command for {self.periods_without_command} periods')
+        elif self.command_age_s > self.config['watchdog_timeout_s']:
+            out.append(f'no valid motor command for {self.command_age_s * 1e3:.0f} ms')
         return out
 
     def reset(self) -> tuple[bool, str]:

@@ -40,7 +40,15 @@ from rclpy.node import Node
 from sensor_msgs.msg import FluidPressure, JointState
 from std_srvs.srv import Trigger
 
-from sea_hw_driver.core import DRIVER_SCHEMA, Actuation, DriverCore, DriverState, Measurement
+from sea_hw_driver.core import (
+    DRIVER_SCHEMA,
+    Actuation,
+    DriverCore,
+    DriverState,
+    Measurement,
+    read_raw_sample,
+)
+from sea_hw_driver.timing import RealtimeDriver, Send
 from sea_msgs_py import contract, messages
 from sea_msgs_py.node import (
     CONTROL_QOS,
@@ -80,6 +88,11 @@ class HardwareDriverNode(Node):
         self._early = StampedBuffer()  # commands that came before their sample
         self._last_sample_wall = time.monotonic()
         self.missed_total = 0
+        # realtime on the wall clock unless the bench is simulated in lockstep (sim time)
+        self.realtime = not self.get_parameter('use_sim_time').value
+        self.rt = RealtimeDriver(self.core)
+        self.malformed_total = 0
+        self._unknown_logged: set[str] = set()
 
         pub = self.create_publisher
         self._raw_pub = pub(JointState, contract.TOPIC_RAW_COMMAND, CONTROL_QOS)
@@ -104,7 +117,34 @@ class HardwareDriverNode(Node):
     # ------------------------------------------------------------ raw side
     def _on_raw(self, msg: JointState) -> None:
         stamp = messages.stamp_ns(msg.header.stamp)
-        self._last_sample_wall = time.monotonic()
+        now = time.monotonic()
+        self._last_sample_wall = now
+        if self.realtime:
+            self._on_raw_realtime(msg, stamp, now)
+        else:
+            self._on_raw_lockstep(msg, stamp)
+        self._report_faults()
+
+    def _parse_sample(self, msg: JointState) -> tuple[list[float], str | None]:
+        """The sample's values by channel name; a malformed one is logged (throttled)."""
+        raw, problem, unknown = read_raw_sample(msg.name, msg.position)
+        new_unknown = set(unknown) - self._unknown_logged
+        if new_unknown:  # once per name: a DAQ bridge that sends more than the contract
+            self._unknown_logged |= new_unknown
+            self.get_logger().warn('raw sample has channels the driver does not know, '
+                                   'ignored: ' + ', '.join(sorted(new_unknown)))
+        if problem is not None:
+            self.malformed_total += 1
+            self.get_logger().error(f'{problem} ({self.malformed_total} malformed so far)',
+                                    throttle_duration_sec=1.0)
+        return raw, problem
+
+    def _read_sample(self, msg: JointState, stamp: int) -> None:
+        raw, problem = self._parse_sample(msg)
+        self._publish_measurement(stamp, self.core.process_sample(raw, stamp * 1e-9, problem))
+
+    def _on_raw_lockstep(self, msg: JointState, stamp: int) -> None:
+        """Lockstep: every sample gets exactly one answer with its stamp; the bench waits."""
         if self._answered is not None and stamp == self._answered[0]:
             self._send(stamp, self._answered[1])  # a re-sent sample: same answer
             return
@@ -113,13 +153,7 @@ class HardwareDriverNode(Node):
         if self._pending_ns is not None:  # the previous sample was never answered
             self.missed_total += 1
             self._send(self._pending_ns, self.core.missed_period())
-        try:
-            raw = messages.read_raw(msg, contract.RAW_SENSOR_CHANNELS)
-        except ValueError as exc:
-            raw = [float('nan')] * len(contract.RAW_SENSOR_CHANNELS)
-            self.get_logger().error(str(exc))
-        m = self.core.process_sample(raw, stamp * 1e-9)
-        self._publish_measurement(stamp, m)
+        self._read_sample(msg, stamp)
         if self._early.has(stamp):  # commanded ahead (open loop): apply, or observe
             self._send(stamp, self.core.command(self._early.at(stamp)))
         elif self.core.state is DriverState.FAULTED:
@@ -127,15 +161,29 @@ class HardwareDriverNode(Node):
         else:
             self._pending_ns = stamp
             self._pending_since = time.monotonic()
-        self._report_faults()
+
+    def _on_raw_realtime(self, msg: JointState, stamp: int, now: float) -> None:
+        """Realtime: the bench samples on its own clock and holds the last set point."""
+        raw, problem = self._parse_sample(msg)
+        send = self.rt.on_sample(raw, stamp, now, problem)
+        if self.core.last is not None:
+            self._publish_measurement(stamp, self.core.last)
+        self._send_answer(send)
 
     def _on_command(self, msg: JointState) -> None:
         try:
             torque = messages.read_motor_command(msg)
         except ValueError as exc:
-            self.get_logger().error(f'bad motor command: {exc}')
+            self.get_logger().error(f'bad motor command: {exc}', throttle_duration_sec=1.0)
             return
         stamp = messages.stamp_ns(msg.header.stamp)
+        if self.realtime:
+            self._on_command_realtime(stamp, torque)
+        else:
+            self._on_command_lockstep(stamp, torque)
+        self._report_faults()
+
+    def _on_command_lockstep(self, stamp: int, torque: float) -> None:
         pending = self._pending_ns
         if pending is not None and stamp <= pending:  # the answer to the waiting sample
             self._send(pending, self.core.command(torque))
@@ -148,11 +196,19 @@ class HardwareDriverNode(Node):
             self._early.push(stamp, torque)
             if pending is not None and self._early.has(pending):
                 self._send(pending, self.core.command(self._early.at(pending)))
-        self._report_faults()
 
-    def _send(self, stamp: int, actuation: Actuation) -> None:
-        self._raw_pub.publish(messages.make_raw_command(stamp, actuation.setpoint_v,
-                                                        actuation.enable))
+    def _on_command_realtime(self, stamp: int, torque: float) -> None:
+        self._send_answer(self.rt.on_command(stamp, torque, time.monotonic()))
+
+    def _send_answer(self, send: Send | None) -> None:
+        if send is not None:
+            self._send(send.stamp_ns, send.actuation, send.delay_periods)
+
+    def _send(self, stamp: int, actuation: Actuation, delay_periods: int = 0) -> None:
+        self._raw_pub.publish(messages.make_joint_state(
+            stamp, contract.RAW_COMMAND_RECORD_CHANNELS,
+            position=[actuation.setpoint_v, 1.0 if actuation.enable else 0.0,
+                      float(delay_periods)]))
         self._answered = (stamp, actuation)
         if stamp == self._pending_ns:
             self._pending_ns = None
@@ -165,6 +221,9 @@ class HardwareDriverNode(Node):
 
     def _check_deadlines(self) -> None:
         now = time.monotonic()
+        if self.realtime:
+            self._send_answer(self.rt.on_timer(now))  # the wall-time watchdog cuts at once
+            self._report_faults()
         if (self._pending_ns is not None
                 and now - self._pending_since > self._answer_timeout_s):
             self.missed_total += 1
@@ -223,8 +282,18 @@ class HardwareDriverNode(Node):
                   'faults_total': core.faults_total,
                   'commands_observed_faulted': core.commands_observed_faulted,
                   'saturated_total': core.saturated_total,
+                  'malformed_samples_total': self.malformed_total,
+                  'unknown_raw_channels': ', '.join(sorted(self._unknown_logged)),
+                  'timing': 'realtime' if self.realtime else 'lockstep',
                   'setpoint_v': core.last_actuation.setpoint_v,
                   'enable': core.last_actuation.enable}
+        if self.realtime:
+            a = self.rt.answers
+            values.update(answered_in_time=a.in_time, answered_late=a.late,
+                          answers_missed=a.missed, answers_stale=a.stale,
+                          max_answer_delay_periods=a.max_delay_periods,
+                          answered_in_time_share=a.answered_share(),
+                          command_age_ms=core.command_age_s * 1e3)
         if m is not None:
             values.update(spring_torque_nm=m.spring_torque_nm,
                           load_cell_torque_nm=m.load_cell_torque_nm,

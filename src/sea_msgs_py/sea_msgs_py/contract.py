@@ -175,6 +175,13 @@ RAW_SETPOINT = 'amplifier_setpoint_v'
 RAW_ENABLE = 'amplifier_enable'
 """Amplifier enable line: 1.0 enabled, 0.0 disabled (output stage off)."""
 RAW_COMMAND_CHANNELS = (RAW_SETPOINT, RAW_ENABLE)
+RAW_ANSWER_DELAY = 'answer_delay_periods'
+"""Extra entry of every ``/sea/raw/command`` the driver sends (hardware ignores it; the
+bag keeps it): samples that had arrived after the answered one (the header stamp)
+when the answer went out.  0: it acts over the period that starts at the header
+stamp (always so in lockstep); d > 0 (realtime, a late answer): from d periods later."""
+RAW_COMMAND_RECORD_CHANNELS = (*RAW_COMMAND_CHANNELS, RAW_ANSWER_DELAY)
+"""Channels of a ``/sea/raw/command`` as the driver publishes it."""
 
 # Names of the true-state vector published on TOPIC_PLANT_TRUTH (simulation only).
 PLANT_TRUTH_NAMES = (
