@@ -244,6 +244,7 @@ class DriverCore:
         self.last_actuation = CUT
         self._sensor_condition: str | None = None
         self._command_condition: str | None = None
+        self._owner_condition: str | None = None
         self._commands_since_fault = 0
         self._last_command_wall_s: float | None = None
         self.command_age_s = 0.0
@@ -332,6 +333,15 @@ class DriverCore:
         """No raw sample for ``age_s`` of wall time: latch (cleared by the next good sample)."""
         self._sensor_condition = f'stale sensors: no raw sample for {age_s:.2f} s'
         self.latch(self._sensor_condition, self.last.stamp_s if self.last else 0.0)
+
+    def owner_condition(self, reason: str | None) -> None:
+        """A command-claim violation (a second writer, :mod:`sea_hw_driver.owner`).
+
+        A reason latches a fault and blocks a reset until it is withdrawn (None).
+        """
+        self._owner_condition = reason
+        if reason is not None:
+            self.latch(reason, self.last.stamp_s if self.last else 0.0)
 
     def latch(self, reason: str, stamp_s: float) -> bool:
         """Latch a fault (the first reason is kept until a successful reset).
@@ -431,7 +441,8 @@ class DriverCore:
     # ---------------------------------------------------------------- reset
     def conditions(self) -> list[str]:
         """Why a reset would be refused now (empty: it would succeed)."""
-        out = [c for c in (self._sensor_condition, self._command_condition) if c]
+        out = [c for c in (self._sensor_condition, self._command_condition,
+                           self._owner_condition) if c]
         if self.state is DriverState.FAULTED and self._commands_since_fault == 0:
             out.append('no valid motor command has arrived since the fault')
         elif self.periods_without_command > self.config['watchdog_periods']:

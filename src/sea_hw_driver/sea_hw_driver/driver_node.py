@@ -31,6 +31,7 @@ changed under a running bench.
 
 from __future__ import annotations
 
+import json
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -38,6 +39,7 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import FluidPressure, JointState
+from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from sea_hw_driver.core import (
@@ -48,11 +50,13 @@ from sea_hw_driver.core import (
     Measurement,
     read_raw_sample,
 )
+from sea_hw_driver.owner import CommandClaim
 from sea_hw_driver.timing import RealtimeDriver, Send
 from sea_msgs_py import contract, messages
 from sea_msgs_py.node import (
     CONTROL_QOS,
     DIAGNOSTICS_QOS,
+    EVENTS_QOS,
     DescriptionPublisher,
     read_validated_parameters,
     run_node,
@@ -70,6 +74,13 @@ NODE_SCHEMA = ParamSchema([
               lower=0.0, exclusive_lower=True),
     ParamSpec('sensor_timeout_s', 2.0, 'wall time without any raw sample before the '
               'sensors count as stale (fault)', unit='s', lower=0.0, exclusive_lower=True),
+    ParamSpec('command_owner', 'torque_controller', 'node that owns /sea/motor/command '
+              "(name, or /namespace/name): only its commands are applied while it is "
+              'enabled; no command is stamped ahead of the newest sample'),
+    ParamSpec('open_loop_owner', 'sequencer', 'node that may command the motor (and stamp '
+              'ahead) in a declared open-loop run: while the owner is disabled or absent'),
+    ParamSpec('graph_check_s', 0.1, 'wall-time period of the check for second writers on '
+              '/sea/motor/command', unit='s', lower=0.0, exclusive_lower=True),
 ], read_only=True)
 
 
@@ -91,6 +102,8 @@ class HardwareDriverNode(Node):
         # realtime on the wall clock unless the bench is simulated in lockstep (sim time)
         self.realtime = not self.get_parameter('use_sim_time').value
         self.rt = RealtimeDriver(self.core)
+        self.claim = CommandClaim(values['command_owner'], values['open_loop_owner'])
+        self._latest_sample_ns: int | None = None
         self.malformed_total = 0
         self._unknown_logged: set[str] = set()
 
@@ -108,17 +121,22 @@ class HardwareDriverNode(Node):
                                  CONTROL_QOS)
         self.create_subscription(JointState, contract.TOPIC_MOTOR_COMMAND, self._on_command,
                                  CONTROL_QOS)
+        self.create_subscription(String, contract.TOPIC_CONTROLLER_DESCRIPTION,
+                                 self._on_controller_description, EVENTS_QOS)
         self.create_service(Trigger, contract.SERVICE_DRIVER_RESET, self._on_reset)
         DescriptionPublisher(self, contract.TOPIC_DRIVER_DESCRIPTION).publish(values)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.005, self._check_deadlines, clock=wall)
         self.create_timer(1.0, self._publish_diagnostics, clock=wall)
+        self.create_timer(values['graph_check_s'], self._check_writers, clock=wall)
 
     # ------------------------------------------------------------ raw side
     def _on_raw(self, msg: JointState) -> None:
         stamp = messages.stamp_ns(msg.header.stamp)
         now = time.monotonic()
         self._last_sample_wall = now
+        if self._latest_sample_ns is None or stamp > self._latest_sample_ns:
+            self._latest_sample_ns = stamp
         if self.realtime:
             self._on_raw_realtime(msg, stamp, now)
         else:
@@ -177,6 +195,12 @@ class HardwareDriverNode(Node):
             self.get_logger().error(f'bad motor command: {exc}', throttle_duration_sec=1.0)
             return
         stamp = messages.stamp_ns(msg.header.stamp)
+        ahead = self._latest_sample_ns is None or stamp > self._latest_sample_ns
+        if not self.claim.accepts(ahead):
+            self.get_logger().warn(f'motor command refused: {self.claim.last_refusal} '
+                                   f'({self.claim.refused_total} refused so far)',
+                                   throttle_duration_sec=1.0)
+            return
         if self.realtime:
             self._on_command_realtime(stamp, torque)
         else:
@@ -236,6 +260,28 @@ class HardwareDriverNode(Node):
             self.core.sensors_stale(age_s)  # re-stated while it lasts: a reset stays refused
             self._report_faults()
 
+    # ----------------------------------------------------------- the claim
+    def _on_controller_description(self, msg: String) -> None:
+        try:
+            enabled = json.loads(msg.data).get('enabled')
+        except (ValueError, AttributeError):
+            return
+        if isinstance(enabled, bool):
+            self.claim.owner_described(enabled)
+
+    def _check_writers(self) -> None:
+        """Second writers on the command topic: logged once each, a fault while present."""
+        writers = [(e.node_name, e.node_namespace) for e in
+                   self.get_publishers_info_by_topic(contract.TOPIC_MOTOR_COMMAND)]
+        for name in self.claim.update_graph(writers):
+            self.get_logger().error(f'second writer on {contract.TOPIC_MOTOR_COMMAND}: '
+                                    f'node {name} is not the command owner '
+                                    f'({self.claim.command_owner}) nor the open-loop owner '
+                                    f'({self.claim.open_loop_owner}); its commands and all '
+                                    'others are refused while it publishes')
+        self.core.owner_condition(self.claim.second_writer())
+        self._report_faults()
+
     # -------------------------------------------------------- contract side
     def _publish_measurement(self, stamp: int, m: Measurement) -> None:
         act = self.core.last_actuation
@@ -285,6 +331,14 @@ class HardwareDriverNode(Node):
                   'malformed_samples_total': self.malformed_total,
                   'unknown_raw_channels': ', '.join(sorted(self._unknown_logged)),
                   'timing': 'realtime' if self.realtime else 'lockstep',
+                  'command_owner': self.claim.command_owner,
+                  'command_mode': self.claim.mode,
+                  'second_writers': ', '.join(self.claim.foreign),
+                  'second_writers_seen': ', '.join(sorted(self.claim.seen_foreign)),
+                  'commands_refused_total': self.claim.refused_total,
+                  'commands_refused_ahead': self.claim.refused_ahead,
+                  'commands_refused_second_writer': self.claim.refused_second_writer,
+                  'last_refusal': self.claim.last_refusal,
                   'setpoint_v': core.last_actuation.setpoint_v,
                   'enable': core.last_actuation.enable}
         if self.realtime:
