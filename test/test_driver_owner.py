@@ -1,0 +1,108 @@
+"""Issue 12.2: one command owner.  A real second publisher on ``/sea/motor/command``.
+
+plant_sim (thesis_sim, fixed output), hw_driver and torque_controller run as separate
+processes in lockstep, tracking 10 N·m.  This test process then publishes motor commands
+of 40 N·m stamped 50 ms ahead (the takeover of issue 12, where 940 of 940 set points
+were the intruder's and the spring went to 43 N·m).  Now:
+
+* the driver names the second writer in one ERROR line and latches a fault: output cut;
+* not one set point is the intruder's (the spring never goes past the 10 N·m it tracked);
+* ``/diagnostics`` shows the writer and the refused commands;
+* the reset is refused while the writer is on the graph, and succeeds once it is gone;
+  motion resumes under the controller.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import rclpy
+from bench_probe import series
+from sensor_msgs.msg import JointState
+from test_driver_reset import TRACK_NM, ResetProbe, mean_spring_after
+
+from sea_experiments import bench
+from sea_experiments.launch_bench import start_simulated_bench
+from sea_msgs_py import contract, messages
+from sea_msgs_py.node import CONTROL_QOS
+
+INTRUDER_NM = 40.0
+AHEAD_NS = 50_000_000
+
+
+class OwnerProbe(ResetProbe):
+    """The bench probe, with the driver's diagnostics values and a second writer."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.diag_values: list[dict[str, str]] = []
+        self.intruder = None
+        self.intruder_sent = 0
+
+    def _on_diag(self, m) -> None:
+        super()._on_diag(m)
+        for s in m.status:
+            if s.name == 'sea/hw_driver':
+                self.diag_values.append({kv.key: kv.value for kv in s.values})
+
+    def _on_clock(self, msg) -> None:
+        super()._on_clock(msg)
+        if self.intruder is not None:
+            stamp = self.t_clock_ns + AHEAD_NS
+            self.intruder.publish(messages.make_motor_command(stamp, INTRUDER_NM))
+            self.intruder_sent += 1
+
+
+@pytest.fixture
+def probe():
+    rclpy.init()
+    node = OwnerProbe()
+    yield node
+    node.destroy_node()
+    rclpy.shutdown()
+
+
+def test_second_writer_is_refused_and_logged_and_the_reset_waits_until_it_is_gone(
+        graph, probe):
+    plant = bench.bench_plant('thesis_sim', overrides={'output.mode': 'fixed'})
+    start_simulated_bench(
+        graph, plant, controller={'kp': 1.3, 'ki_per_s': 0.3, 'feedback': 'spring'},
+        driver={'answer_timeout_s': 0.05})
+    probe.settle(1.0, timeout_s=150)
+    assert probe.fault() == ''
+    assert mean_spring_after(probe, 0.6, 1.0) == pytest.approx(TRACK_NM, abs=3.0)
+
+    intruder_from_ns = probe.t_clock_ns
+    probe.intruder = probe.create_publisher(JointState, contract.TOPIC_MOTOR_COMMAND,
+                                            CONTROL_QOS)
+    fault = probe.wait_fault('second writer')
+    assert '/bench_probe' in fault
+    probe.settle(0.3)  # the plant runs on, cut, while the intruder keeps publishing
+    assert probe.intruder_sent > 100
+    refused = probe.reset()
+    assert not refused.success and 'second writer' in refused.message, refused.message
+    assert probe.spin_until(lambda: any(
+        d.get('second_writers') == '/bench_probe'
+        and int(d.get('commands_refused_second_writer', '0')) > 0
+        for d in probe.diag_values), timeout_s=10), probe.diag_values[-1:]
+
+    # no set point of the intruder's went out: the spring stayed at or below its track
+    t, spring = series(probe.spring)
+    after = t * 1e9 >= intruder_from_ns
+    assert np.max(np.abs(spring[after])) < TRACK_NM + 5.0, np.max(np.abs(spring[after]))
+
+    probe.destroy_publisher(probe.intruder)
+    probe.intruder = None
+    assert probe.spin_until(lambda: probe.reset().success, timeout_s=30), \
+        'reset never succeeded after the second writer left'
+    reset_ns = probe.t_clock_ns
+    probe.settle(1.5)
+    enabled = probe.enabled_after(reset_ns + 10_000_000)
+    assert enabled.size and enabled.min() == 1.0
+    assert mean_spring_after(probe, reset_ns * 1e-9 + 1.0, probe.sim_time_s) == \
+        pytest.approx(TRACK_NM, abs=3.0)
+    graph.check_alive()
+    log = graph.nodes['hw_driver'].log()
+    assert log.count('second writer on /sea/motor/command: node /bench_probe') == 1, \
+        log[-2000:]
+    assert log.count('FAULT latched') == 1
