@@ -273,7 +273,7 @@ class HardwareDriverNode(Node):
         """Second writers on the command topic: logged once each, a fault while present."""
         writers = [(e.node_name, e.node_namespace) for e in
                    self.get_publishers_info_by_topic(contract.TOPIC_MOTOR_COMMAND)]
-        for name in self.claim.update_graph(writers):
+        for name in self.claim.update_graph(writers, time.monotonic()):
             self.get_logger().error(f'second writer on {contract.TOPIC_MOTOR_COMMAND}: '
                                     f'node {name} is not the command owner '
                                     f'({self.claim.command_owner}) nor the open-loop owner '

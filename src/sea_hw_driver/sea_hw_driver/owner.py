@@ -27,6 +27,9 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 CONTROLLER, OPEN_LOOP = 'controller', 'open_loop'
+UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'
+"""The node name the ROS graph reports for an endpoint whose node it has not identified
+yet (discovery in progress), or never will (a plain DDS writer)."""
 
 
 def node_matches(claim: str, node_name: str, node_namespace: str) -> bool:
@@ -47,8 +50,11 @@ class CommandClaim:
         Node name of the sequencer, the only writer in declared open-loop runs.
     """
 
-    def __init__(self, command_owner: str, open_loop_owner: str) -> None:
+    def __init__(self, command_owner: str, open_loop_owner: str,
+                 unknown_grace_s: float = 2.0) -> None:
         self.command_owner = command_owner
+        self.unknown_grace_s = unknown_grace_s
+        self._unknown_since_s: float | None = None
         self.open_loop_owner = open_loop_owner
         self.owner_present = False
         self.owner_enabled: bool | None = None
@@ -61,14 +67,30 @@ class CommandClaim:
         self.refused_second_writer = 0
         self.last_refusal = ''
 
-    def update_graph(self, publishers: Iterable[tuple[str, str]]) -> list[str]:
-        """The command topic's publishers, as (node name, namespace); returns new writers."""
-        foreign, owner = [], False
+    def update_graph(self, publishers: Iterable[tuple[str, str]], now_s: float = 0.0
+                     ) -> list[str]:
+        """The command topic's publishers, as (node name, namespace); returns new writers.
+
+        An endpoint whose node the graph has not identified (:data:`UNKNOWN_NODE`) counts
+        as a second writer only once it has stayed unidentified for ``unknown_grace_s``
+        (``now_s``: a monotonic clock, s): discovery of a starting node takes a moment.
+        """
+        foreign, owner, unknown = [], False, False
         for name, namespace in publishers:
+            if name == UNKNOWN_NODE:
+                unknown = True
+                continue
             if node_matches(self.command_owner, name, namespace):
                 owner = True
             elif not node_matches(self.open_loop_owner, name, namespace):
                 foreign.append(f"{namespace.rstrip('/')}/{name}")
+        if not unknown:
+            self._unknown_since_s = None
+        else:
+            if self._unknown_since_s is None:
+                self._unknown_since_s = now_s
+            if now_s - self._unknown_since_s >= self.unknown_grace_s:
+                foreign.append('(an endpoint of no identified ROS node)')
         self.owner_present = owner
         if not owner:
             self.owner_enabled = None  # a restarted owner describes itself again

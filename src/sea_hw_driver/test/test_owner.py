@@ -51,3 +51,15 @@ def test_second_writer_is_refused_latches_and_blocks_the_reset_until_gone():
     ok, msg = core.reset()
     assert ok, msg
     assert claim.seen_foreign == {'/lab/intruder'}
+
+
+def test_an_endpoint_of_an_unidentified_node_is_a_second_writer_only_if_it_stays():
+    claim = CommandClaim('torque_controller', 'sequencer', unknown_grace_s=2.0)
+    starting = [CONTROLLER_NODE, ('_NODE_NAME_UNKNOWN_', '_NODE_NAMESPACE_UNKNOWN_')]
+    assert claim.update_graph(starting, now_s=10.0) == []
+    assert claim.update_graph(starting, now_s=11.9) == []
+    assert claim.update_graph([CONTROLLER_NODE, SEQUENCER_NODE], now_s=12.0) == []
+    assert claim.update_graph(starting, now_s=13.0) == []  # a new grace period
+    assert claim.second_writer() is None
+    assert claim.update_graph(starting, now_s=15.0) == ['(an endpoint of no identified ROS node)']
+    assert 'no identified ROS node' in claim.second_writer()
