@@ -143,9 +143,11 @@ TOPICS: tuple[TopicSpec, ...] = (
               'raw inputs, one per control period: name = RAW_SENSOR_CHANNELS, '
               'position[] = raw values', 'counts, V'),
     TopicSpec(TOPIC_RAW_COMMAND, 'sensor_msgs/msg/JointState', 'hw_driver',
-              'raw outputs, one per received raw sample: name = RAW_COMMAND_CHANNELS, '
-              'position[] = values; header.stamp = stamp of the sample it answers',
-              'V, 0/1'),
+              'raw outputs, one per answered raw sample: name = RAW_COMMAND_RECORD_CHANNELS '
+              '(hardware reads RAW_COMMAND_CHANNELS), position[] = values; header.stamp = '
+              'stamp of the sample it answers; answer_delay_periods = samples that had '
+              'arrived after it when the answer went out (realtime; 0 in lockstep)',
+              'V, 0/1, periods'),
 )
 TOPICS_BY_NAME = {t.name: t for t in TOPICS}
 
