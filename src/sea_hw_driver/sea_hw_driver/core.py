@@ -413,6 +413,11 @@ class DriverCore:
         return Actuation(setpoint_v=setpoint_v, enable=True, motor_torque_nm=torque_nm,
                          current_a=current_a, saturated=saturated)
 
+    def command_overdue(self, wall_s: float) -> bool:
+        """Whether the last valid command is older than ``watchdog_timeout_s`` at ``wall_s``."""
+        last = self._last_command_wall_s
+        return last is not None and wall_s - last > self.config['watchdog_timeout_s']
+
     def check_command_age(self, wall_s: float) -> None:
         """Realtime watchdog: latch if the last valid command is older than ``watchdog_timeout_s``.
 

@@ -119,8 +119,8 @@ class HardwareDriverNode(Node):
         self._diag_pub = pub(DiagnosticArray, contract.TOPIC_DIAGNOSTICS, DIAGNOSTICS_QOS)
         self.create_subscription(JointState, contract.TOPIC_RAW_SENSORS, self._on_raw,
                                  CONTROL_QOS)
-        self.create_subscription(JointState, contract.TOPIC_MOTOR_COMMAND, self._on_command,
-                                 CONTROL_QOS)
+        self._command_sub = self.create_subscription(
+            JointState, contract.TOPIC_MOTOR_COMMAND, self._on_command, CONTROL_QOS)
         self.create_subscription(String, contract.TOPIC_CONTROLLER_DESCRIPTION,
                                  self._on_controller_description, EVENTS_QOS)
         self.create_service(Trigger, contract.SERVICE_DRIVER_RESET, self._on_reset)
@@ -183,6 +183,8 @@ class HardwareDriverNode(Node):
     def _on_raw_realtime(self, msg: JointState, stamp: int, now: float) -> None:
         """Realtime: the bench samples on its own clock and holds the last set point."""
         raw, problem = self._parse_sample(msg)
+        if self.core.command_overdue(now):
+            self._drain_commands()
         send = self.rt.on_sample(raw, stamp, now, problem)
         if self.core.last is not None:
             self._publish_measurement(stamp, self.core.last)
@@ -224,6 +226,21 @@ class HardwareDriverNode(Node):
     def _on_command_realtime(self, stamp: int, torque: float) -> None:
         self._send_answer(self.rt.on_command(stamp, torque, time.monotonic()))
 
+    def _drain_commands(self) -> None:
+        """Process the commands already delivered but not yet handed to a callback.
+
+        Before the wall-time watchdog blames the controller: when this process was
+        itself held up (CPU load), its executor may run a timer or a raw sample before
+        the commands waiting in its own queue.
+        """
+        sub = self._command_sub
+        for _ in range(1000):
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            if taken is None:
+                return
+            self._on_command(taken[0])
+
     def _send_answer(self, send: Send | None) -> None:
         if send is not None:
             self._send(send.stamp_ns, send.actuation, send.delay_periods)
@@ -246,6 +263,8 @@ class HardwareDriverNode(Node):
     def _check_deadlines(self) -> None:
         now = time.monotonic()
         if self.realtime:
+            if self.core.command_overdue(now):
+                self._drain_commands()
             self._send_answer(self.rt.on_timer(now))  # the wall-time watchdog cuts at once
             self._report_faults()
         if (self._pending_ns is not None
