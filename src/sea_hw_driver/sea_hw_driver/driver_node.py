@@ -246,6 +246,12 @@ class HardwareDriverNode(Node):
             self._send(send.stamp_ns, send.actuation, send.delay_periods)
 
     def _send(self, stamp: int, actuation: Actuation, delay_periods: int = 0) -> None:
+        if actuation.saturated:
+            self.get_logger().warn(
+                f'motor command clipped to {actuation.motor_torque_nm:.4g} N·m '
+                f'({actuation.current_a:.3g} A, {actuation.setpoint_v:.3g} V): current limit '
+                f'or restart ramp ({self.core.saturated_total} clipped so far)',
+                throttle_duration_sec=5.0)
         self._raw_pub.publish(messages.make_joint_state(
             stamp, contract.RAW_COMMAND_RECORD_CHANNELS,
             position=[actuation.setpoint_v, 1.0 if actuation.enable else 0.0,
