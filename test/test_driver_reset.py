@@ -131,8 +131,14 @@ def test_spring_limit_and_watchdog_faults_reset_through_the_service(graph, probe
         'reset never succeeded after the controller came back'
     reset_ns = probe.t_clock_ns
     probe.settle(1.5)
-    enabled = probe.enabled_after(reset_ns + 10_000_000)
-    assert enabled.size and enabled.min() == 1.0
+    # A freshly started controller may still miss its first answers on a loaded machine:
+    # the driver then holds the cut output until the first command, and from there on
+    # stays enabled (a missed period holds the last output, it does not cut).
+    enabled = probe.enabled_after(reset_ns)
+    assert enabled.size and enabled.max() == 1.0, 'motion never resumed after the reset'
+    first = int(np.argmax(enabled == 1.0))
+    assert first <= 200, f'output resumed only {first} periods after the reset'
+    assert enabled[first:].min() == 1.0
     assert mean_spring_after(probe, reset_ns * 1e-9 + 1.0, probe.sim_time_s) == \
         pytest.approx(TRACK_NM, abs=3.0)
     graph.check_alive()

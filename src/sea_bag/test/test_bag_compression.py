@@ -114,4 +114,7 @@ def test_damaged_compressed_chunk_is_a_clear_error(bags, tmp_path):
         read_bag(copy).series_many()
     text = str(err.value)
     assert '\n' not in text and 'truncated or corrupt mcap file' in text
-    assert 'checksum mismatch' in text, text  # zstd alone decodes this damage to garbage
+    # Depending on where the zeroed bytes fall, zstd rejects the frame itself or decodes
+    # it to garbage that only the chunk CRC catches: either way the chunk is named.
+    assert 'chunk at byte' in text, text
+    assert 'checksum mismatch' in text or 'cannot decompress' in text, text
