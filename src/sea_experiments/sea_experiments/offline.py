@@ -45,7 +45,8 @@ def run_plan(plan: Any, plant_params: PlantParams, *,
              controller_overrides: Mapping[str, Any] | None = None,
              duration_s: float | None = None,
              pre_roll_s: float = 0.0,
-             progress: Callable[[RunEvent], None] | None = None) -> RunRecord:
+             progress: Callable[[RunEvent], None] | None = None,
+             plant: Any = None) -> RunRecord:
     """Run ``plan`` on the simulated bench ``plant_params`` in-process.
 
     Parameters
@@ -71,6 +72,11 @@ def run_plan(plan: Any, plant_params: PlantParams, *,
         Called with each segment change and progress event of the
         :class:`~sea_experiments.player.PlanPlayer` (``event.text`` is the line to
         show: percent, elapsed wall time and the time left).
+    plant
+        Another bench behind the raw channels, with the stepping interface of
+        :class:`~sea_plant_sim.plant.Plant` (``reset``, ``sample``, ``step``,
+        ``truth_vector``, ``time_s``); default: ``Plant(plant_params)``.  The driver and
+        controller are still configured from ``plant_params`` (what the lab believes).
 
     Returns
     -------
@@ -88,7 +94,8 @@ def run_plan(plan: Any, plant_params: PlantParams, *,
     ctrl_settings.update(controller_overrides or {})
     controller = TorqueController(bench.controller_config(plant_params, ctrl_settings))
     feedback = controller.config['feedback']
-    plant = Plant(plant_params, control_period_s=dt_s)
+    if plant is None:
+        plant = Plant(plant_params, control_period_s=dt_s)
     plant.reset()
     sample = plant.sample()
     n_pre = int(round(pre_roll_s / dt_s))
