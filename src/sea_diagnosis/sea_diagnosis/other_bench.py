@@ -370,10 +370,14 @@ class OtherBench:
         The bench (:func:`healthy_spec` plus changes).
     control_period_s
         Control period; the set point is held over it.
+    delay_periods
+        Transport delay of the set point (DAQ or amplifier latency), whole periods.
     """
 
-    def __init__(self, spec: BenchSpec, control_period_s: float = 1e-3) -> None:
+    def __init__(self, spec: BenchSpec, control_period_s: float = 1e-3,
+                 delay_periods: int = 0) -> None:
         self.spec = spec
+        self.delay_periods = int(delay_periods)
         self.control_period_s = float(control_period_s)
         vals = []
         for name in _VECTOR_FIELDS:
@@ -392,6 +396,7 @@ class OtherBench:
         self._index = 0
         self._rng = np.random.default_rng(self.spec.seed)
         self._noise = self._rng.standard_normal(4)
+        self._fifo = [(0.0, True)] * self.delay_periods
 
     @property
     def time_s(self) -> float:
@@ -414,6 +419,9 @@ class OtherBench:
 
         The ground reaction forces are not modelled (the harness runs the fixed output).
         """
+        if self.delay_periods:
+            self._fifo.append((setpoint_v, enable))
+            setpoint_v, enable = self._fifo.pop(0)
         advance(self._x, self._c, float(setpoint_v), 1.0 if enable else 0.0,
                 float(external_torque_nm), self.control_period_s)
         self._index += 1

@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from sea_bag.run_metadata import EVENT_SEGMENT, RunMetadata
 from sea_bag.run_record import RunRecord
 from sea_experiments import bench
 from sea_experiments.experiments import build_plan
@@ -110,12 +111,16 @@ class Case:
     delay_periods: int = 0
     noise_seed: int = 1
     note: str = ''
+    bench: str = 'exact'
+    """``'exact'``: the nominal plant plus the change (``overrides`` are plant
+    parameters); ``'other'``: the independent emulator (:mod:`sea_diagnosis.other_bench`,
+    ``overrides`` are :class:`~sea_diagnosis.other_bench.BenchSpec` fields)."""
 
     def to_dict(self) -> dict:
         return {'name': self.name, 'category': self.category,
                 'effects': [e.__dict__ for e in self.effects], 'overrides': self.overrides,
                 'delay_periods': self.delay_periods, 'noise_seed': self.noise_seed,
-                'note': self.note}
+                'note': self.note, 'bench': self.bench}
 
 
 def _log_uniform(rng: np.random.Generator, lo: float, hi: float) -> float:
@@ -291,7 +296,7 @@ def _delayed_record(plan: ExperimentPlan, params: PlantParams, driver: dict, con
     sig['external_torque_nm'] = setup.external_torque_nm.copy()
     sig['grf_horizontal_n'] = setup.grf_horizontal_n.copy()
     sig['grf_vertical_n'] = setup.grf_vertical_n.copy()
-    events = [{'event': 'segment', 't_s': s.start_s, 'index': i, 'name': s.name,
+    events = [{'event': EVENT_SEGMENT, 't_s': s.start_s, 'index': i, 'name': s.name,
                'kind': s.kind, 'meta': s.meta} for i, s in enumerate(plan.segments)]
     meta = run_metadata(plan, params, drv.config, ctl_cfg, contract.CONTROL_RATE_HZ_DEFAULT,
                         mode='offline')
@@ -300,9 +305,10 @@ def _delayed_record(plan: ExperimentPlan, params: PlantParams, driver: dict, con
 
 def _withhold(record: RunRecord) -> RunRecord:
     """Hide what a real bench would not tell: the plant parameters and the true state."""
-    record.metadata = dict(record.metadata)
-    record.metadata['plant'] = {'profile': 'withheld', 'overrides': {}, 'values': {}}
-    record.metadata['bench'] = 'validation (effect withheld)'
+    meta = record.metadata
+    if not isinstance(meta, RunMetadata):
+        meta = RunMetadata.from_dict(meta)
+    record.metadata = meta.replace(plant=None, bench='validation (effect withheld)')
     record.truth = np.full_like(record.truth, np.nan)
     return record
 
@@ -379,6 +385,12 @@ def _param_error(effect: TrueEffect, fitted: float | None, period_ms: float) -> 
     return float(fitted / true - 1.0)
 
 
+def _ambiguity(dg: Diagnosis) -> list:
+    """The diagnosis's ambiguity sets, when it reports them (else empty)."""
+    sets = getattr(dg, 'ambiguity', None) or getattr(dg, 'ambiguity_sets', None) or []
+    return [list(a) if not isinstance(a, dict) else a for a in sets]
+
+
 def score_case(case: Case, dg: Diagnosis, period_ms: float = 1.0) -> dict[str, Any]:
     """Scores of one case (see the module docstring)."""
     selected = dg.selected_names()
@@ -389,12 +401,17 @@ def score_case(case: Case, dg: Diagnosis, period_ms: float = 1.0) -> dict[str, A
         out['no_gap_reported'] = dg.verdict == NO_GAP
         return out
     if case.category == 'out_of_library':
-        out['false_claim'] = dg.verdict == EXPLAINED
+        # exact-form harness: claiming the gap explained; other-form: any term named
+        out['false_claim'] = bool(selected) if case.bench == 'other' else dg.verdict == EXPLAINED
+        out['false_terms'] = list(selected)
         out['reported_unexplained'] = dg.verdict != EXPLAINED
+        out['ambiguity'] = _ambiguity(dg)
         return out
     out['top1_correct'] = bool(selected) and selected[0] in true
     out['all_true_selected'] = all(t in selected for t in true)
     out['extra_terms'] = [s for s in selected if s not in true]
+    out['false_terms'] = out['extra_terms']
+    out['ambiguity'] = _ambiguity(dg)
     errors = {e.candidate: _param_error(e, _fit_value(dg, e.candidate), period_ms)
               for e in case.effects}
     out['param_error'] = errors
@@ -440,6 +457,8 @@ def aggregate(results: Sequence[CaseResult]) -> dict[str, Any]:
     effect_cases = ident + combos
     exact = [r for r in effect_cases if r.scores.get('exact_form')]
     perr = [abs(v) for r in exact for v in r.scores['param_error'].values() if v is not None]
+    perr_all = [abs(v) for r in effect_cases for v in r.scores['param_error'].values()
+                if v is not None]
     removed = [r.scores['held_gap_removed_true'] for r in effect_cases
                if r.scores.get('held_gap_removed_true') is not None]
     controls = [r for r in results if r.case.category == 'control']
@@ -459,6 +478,13 @@ def aggregate(results: Sequence[CaseResult]) -> dict[str, Any]:
         'combination_top1_in_true': rate([r.scores['top1_correct'] for r in combos]),
         'param_error_within_25pct': rate([e <= 0.25 for e in perr]),
         'param_error_median_abs': float(np.median(perr)) if perr else None,
+        'param_error_within_25pct_comparable': rate([e <= 0.25 for e in perr_all]),
+        'param_error_comparable_values': len(perr_all),
+        'effect_cases_false_terms': sum(len(r.scores.get('false_terms', []))
+                                        for r in effect_cases),
+        'effect_cases_with_false_terms': sum(bool(r.scores.get('false_terms'))
+                                             for r in effect_cases),
+        'ambiguity_sets_reported': sum(bool(r.scores.get('ambiguity')) for r in results),
         'held_gap_removed_true_median': float(np.median(removed)) if removed else None,
         'held_gap_removed_true_ge_70pct': rate([x >= 0.70 for x in removed]),
         'held_gap_not_significant': sum(not r.scores.get('held_gap_significant', True)
@@ -543,3 +569,204 @@ def thesis_case(out_dir: str | Path, *, jobs: int = 2, models: Sequence[str] = (
         write_diagnosis_report(dg, runs, out / f'vs_{model}')
         results[model] = dg
     return results
+
+
+# --------------------------------------------------------------------------
+# Other-form benches: the independent emulator, calibrated first
+# --------------------------------------------------------------------------
+NOMINAL_SPEED_RAD_S = 188.0
+NOMINAL_DP_PA = 40e5
+"""The pump's nominal point (40 bar, 188 rad/s) at which a leakage law of another form is
+compared with the candidate's volumetric efficiency."""
+HEALTHY_SEED = 9
+"""Noise seed of the other bench's healthy reference runs (the calibration's bags)."""
+
+
+def _eta_v(changes: Mapping[str, Any]) -> float:
+    """Volumetric efficiency of the emulated pump at the nominal point (laminar + sqrt
+    leakage with ``changes``): the comparable value of the candidate ``pump_leakage``."""
+    from .other_bench import healthy_spec, steady_leakage_m3_per_s
+
+    spec = healthy_spec(**dict(changes))
+    q = steady_leakage_m3_per_s(spec, NOMINAL_DP_PA)
+    return 1.0 - q / (spec.pump_displacement_m3_per_rad * NOMINAL_SPEED_RAD_S)
+
+
+def _scaled(prefix: str, factor: float) -> dict[str, float]:
+    from .other_bench import healthy_spec
+
+    h = healthy_spec()
+    keys = [f'{prefix}_coulomb_nm', f'{prefix}_static_nm', f'{prefix}_viscous_nm_s_per_rad']
+    return {k: getattr(h, k) * factor for k in keys}
+
+
+def _leak(factor: float) -> dict[str, float]:
+    from .other_bench import healthy_spec
+
+    h = healthy_spec()
+    return {'leak_laminar_m3_per_s_pa': h.leak_laminar_m3_per_s_pa * factor,
+            'leak_turbulent_m3_per_s_sqrtpa': h.leak_turbulent_m3_per_s_sqrtpa * factor}
+
+
+def other_cases() -> list[Case]:
+    """Cases on the independent bench (:mod:`sea_diagnosis.other_bench`).
+
+    Every effect has a law unlike the candidate's; the healthy bench itself differs from
+    ``as_built`` in form (LuGre friction, laminar + sqrt leakage, dissolving polytropic
+    air, Dahl softening spring).  A true value is given where one is comparable with the
+    candidate's parameter (leakage: the volumetric efficiency at 40 bar and 188 rad/s;
+    friction: the factor on every level; air: the free fraction at 1 atm; stiffness: true /
+    calibrated; hysteresis: the Dahl band, N·m; delay: periods).  Effects without a
+    candidate of that name (dead band, hose compliance, backlash, amplifier gain, current
+    loop, pump mechanical efficiency) are out of library unless the library gains one.
+    """
+    k_cal = 160.0
+    nan = float('nan')
+    singles: list[tuple[str, dict[str, Any], tuple[TrueEffect, ...], int, str]] = [
+        ('o_leakage_large', _leak(4.0), (TrueEffect('pump_leakage', _eta_v(_leak(4.0)), False),),
+         0, 'laminar + sqrt leakage x 4'),
+        ('o_leakage_small', _leak(2.0), (TrueEffect('pump_leakage', _eta_v(_leak(2.0)), False),),
+         0, 'laminar + sqrt leakage x 2'),
+        ('o_air_2pct', {'air_fraction': 0.02}, (TrueEffect('entrained_air', 0.02, False),), 0,
+         'polytropic n 1.2, dissolving above 30 bar'),
+        ('o_air_3pct', {'air_fraction': 0.03}, (TrueEffect('entrained_air', 0.03, False),), 0,
+         'polytropic n 1.2, dissolving above 30 bar'),
+        ('o_vane_friction_4', _scaled('vane', 4.0),
+         (TrueEffect('actuator_friction', 4.0, False),), 0, 'LuGre levels and viscous x 4'),
+        ('o_vane_friction_10', _scaled('vane', 10.0),
+         (TrueEffect('actuator_friction', 10.0, False),), 0, 'LuGre levels and viscous x 10'),
+        ('o_pump_friction_6', _scaled('pump', 6.0),
+         (TrueEffect('pump_friction', 6.0, False),), 0, 'LuGre levels and viscous x 6'),
+        ('o_stiffness_085', {'spring_stiffness_nm_per_rad': 0.85 * k_cal},
+         (TrueEffect('spring_stiffness', 0.85, False),), 0, 'softening tanh spring, k x 0.85'),
+        ('o_hysteresis', {'spring_dahl_max_nm': 1.0},
+         (TrueEffect('spring_hysteresis', 1.0, False),), 0, 'Dahl band 1 N·m'),
+        ('o_delay_5ms', {}, (TrueEffect('transport_delay', 5.0, False),), 5,
+         'set point 5 ms late'),
+    ]
+    ool: list[tuple[str, dict[str, Any], str, str]] = [
+        ('o_deadband', {'spring_deadband_rad': 1.0 / k_cal}, 'sensor_deadband',
+         'rotation-sensor dead band of 1 N·m of spring torque'),
+        ('o_hose_compliance', {'hose_bulk_modulus_pa': 3.0e8}, 'hose_compliance',
+         'rubber hose: line compliance about doubled'),
+        ('o_backlash', {'backlash_rad': 0.01}, 'backlash', 'spring-coupling backlash 0.57 deg'),
+        ('o_amplifier_gain', {'amplifier_gain_factor': 0.85}, 'amplifier_gain',
+         'amplifier gives 85 % of the commanded current'),
+        ('o_current_loop', {'current_loop_bandwidth_hz': 12.0}, 'current_loop_lag',
+         'current loop 12 Hz (a lag)'),
+        ('o_pump_mech_eff', {'pump_pressure_friction': 0.2}, 'pump_mechanical_efficiency',
+         'pump friction grows with the pressure (mechanical efficiency 0.83 at 40 bar)'),
+    ]
+    cases: list[Case] = []
+    seeds = iter(range(301, 1000))
+    for i in (1, 2):
+        cases.append(Case(f'o_control_{i}', 'control', (), {}, 0, next(seeds),
+                          'healthy bench, other noise seed', 'other'))
+    for name, over, effects, delay, note in singles:
+        cases.append(Case(name, 'single', effects, over, delay, next(seeds), note, 'other'))
+    for name, over, cand, note in ool:
+        in_lib = cand in EFFECTS
+        effects = (TrueEffect(cand, nan, False),) if in_lib else ()
+        cases.append(Case(name, 'single' if in_lib else 'out_of_library', effects, over, 0,
+                          next(seeds), note, 'other'))
+    leak_air = {**_leak(4.0), 'air_fraction': 0.02}
+    cases.append(Case('o_leakage+air', 'combination',
+                      (TrueEffect('pump_leakage', _eta_v(_leak(4.0)), False),
+                       TrueEffect('entrained_air', 0.02, False)), leak_air, 0, next(seeds),
+                      'leakage x 4, air 2 %', 'other'))
+    thesis = {**_leak(5.0), 'air_fraction': 0.02, **_scaled('vane', 10.0),
+              'spring_deadband_rad': 1.0 / k_cal}
+    effects = [TrueEffect('pump_leakage', _eta_v(_leak(5.0)), False),
+               TrueEffect('entrained_air', 0.02, False),
+               TrueEffect('actuator_friction', 10.0, False)]
+    if 'sensor_deadband' in EFFECTS:
+        effects.append(TrueEffect('sensor_deadband', nan, False))
+    cases.append(Case('o_thesis_like', 'combination', tuple(effects), thesis, 0, next(seeds),
+                      'leakage x 5, air 2 %, vane friction x 10, sensor dead band 1 N·m',
+                      'other'))
+    return cases
+
+
+def generate_other_runs(case: Case, *, nominal: str = NOMINAL,
+                        bag_dir: str | Path | None = None,
+                        plans: Mapping[str, ExperimentPlan] | None = None) -> list[BenchRun]:
+    """Play the experiment set on the independent bench with the case's changes, behind
+    the lab's driver and controller (nominal beliefs), written as bags and read back."""
+    from sea_experiments.recording import write_record_bag
+
+    from .other_bench import OtherBench, healthy_spec
+
+    nom = load_profile(nominal)
+    runs = []
+    for label, plan in (plans or experiment_plans()).items():
+        params = bench.bench_plant(nominal, plan, {'sensors.seed': case.noise_seed})
+        driver, controller = _lab_configs(nom, params, plan)
+        spec = healthy_spec(params, seed=case.noise_seed, **case.overrides)
+        emulated = OtherBench(spec, 1.0 / contract.CONTROL_RATE_HZ_DEFAULT,
+                              delay_periods=case.delay_periods)
+        record = run_plan(plan, params, driver_overrides=driver,
+                          controller_overrides=controller, plant=emulated)
+        record = _withhold(record)
+        if bag_dir is not None:
+            run = load_bag(write_record_bag(record, Path(bag_dir)))
+        else:
+            run = from_record(record, label)
+        runs.append(run)
+    return runs
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """The model the cases are diagnosed against and how it was obtained."""
+
+    model: Any
+    method: str
+    wall_s: float = 0.0
+    healthy_verdict: str = ''
+    healthy_gap_held_out: float | None = None
+
+
+def calibrate_on_healthy(*, nominal: str = NOMINAL, bag_dir: str | Path | None = None,
+                         out_dir: str | Path | None = None, use: str = 'auto',
+                         jobs: int = 2) -> Calibration:
+    """Calibrate the model on the other bench's healthy runs (one call).
+
+    ``use='auto'``: :func:`sea_diagnosis.calibrate.calibrate` when the package has it,
+    else the nominal model unchanged (``method`` says which); ``use='none'``: the
+    nominal model.
+    """
+    t0 = time.perf_counter()
+    if use != 'none':
+        try:
+            from . import calibrate as cal_mod  # noqa: PLC0415  (lands with the calibration)
+        except ImportError:
+            cal_mod = None
+        if cal_mod is not None and hasattr(cal_mod, 'calibrate'):
+            healthy = Case('o_healthy', 'control', (), {}, 0, HEALTHY_SEED, 'healthy', 'other')
+            runs = generate_other_runs(healthy, nominal=nominal, bag_dir=bag_dir)
+            train = [r.label for r, lab in zip(runs, experiment_plans()) if lab in TRAIN]
+            out = None if out_dir is None else Path(out_dir) / 'calibrated.yaml'
+            model = cal_mod.calibrate(runs, nominal, train=train, out=out, jobs=jobs)
+            return Calibration(model, f'calibrate on the healthy runs (seed {HEALTHY_SEED})',
+                               time.perf_counter() - t0)
+    return Calibration(nominal, f'none: diagnosed against {nominal} (no calibrate available)'
+                       if use == 'auto' else f'none: diagnosed against {nominal}',
+                       time.perf_counter() - t0)
+
+
+def run_other_case(case: Case, calibration: Calibration, *,
+                   options: DiagnosisOptions | None = None,
+                   bag_root: str | Path | None = None,
+                   plans: Mapping[str, ExperimentPlan] | None = None) -> CaseResult:
+    """Generate a case on the other bench, diagnose it (blind) against the calibrated
+    model, score it."""
+    t0 = time.perf_counter()
+    bag_dir = None if bag_root is None else Path(bag_root) / case.name
+    plans = plans or experiment_plans()
+    runs = generate_other_runs(case, bag_dir=bag_dir, plans=plans)
+    train = [r.label for r, lab in zip(runs, plans) if lab in TRAIN]
+    dg = diagnose(runs, calibration.model, train=train, options=options)
+    scores = score_case(case, dg, runs[0].setup.control_period_s * 1e3)
+    return CaseResult(case, dg.verdict, dg.selected_names(),
+                      dg.selected_names()[0] if dg.selected else None, scores,
+                      time.perf_counter() - t0, dg)
