@@ -396,6 +396,8 @@ def score_case(case: Case, dg: Diagnosis, period_ms: float = 1.0) -> dict[str, A
     selected = dg.selected_names()
     true = [e.candidate for e in case.effects]
     out: dict[str, Any] = {'category': case.category, 'true': true}
+    out['at_bound_terms'] = [s['name'] for s in dg.selected
+                             if any(e.get('at_bound') for e in s['estimates'])]
     if case.category == 'control':
         out['false_claim'] = bool(selected)
         out['no_gap_reported'] = dg.verdict == NO_GAP
@@ -506,10 +508,25 @@ def _pct(x: float | None) -> str:
     return '—' if x is None else f'{100 * x:.0f} %'
 
 
-def results_markdown(results: Sequence[CaseResult], agg: Mapping[str, Any], command: str
-                     ) -> str:
-    """Markdown table of every case plus the headline figures."""
-    lines = ['# Diagnosis validation results', '', f'Command: `{command}`', '',
+def results_markdown(results: Sequence[CaseResult], agg: Mapping[str, Any], command: str,
+                     calibration: Calibration | None = None) -> str:
+    """Markdown table of every case plus the headline figures (with the calibration the
+    other-bench cases were diagnosed against, when given)."""
+    head = ['# Diagnosis validation results', '', f'Command: `{command}`', '']
+    if calibration is not None:
+        g0, g1 = calibration.healthy_gap_nominal, calibration.healthy_gap_calibrated
+        head += [f'Calibration: {calibration.method} ({calibration.wall_s:.0f} s).',
+                 f'Healthy bench vs nominal model: {calibration.healthy_verdict}, held-out '
+                 f'excess NRMSE {g0:.3f}' if g0 is not None else '',
+                 f'Healthy bench vs calibrated model: held-out excess NRMSE {g1:.3f}'
+                 if g1 is not None else '', '',
+                 f'False terms named in effect cases: {agg["effect_cases_false_terms"]} in '
+                 f'{agg["effect_cases_with_false_terms"]} cases; ambiguity sets reported: '
+                 f'{agg["ambiguity_sets_reported"]}; parameter error within ±25 % where '
+                 f'comparable: {_pct(agg["param_error_within_25pct_comparable"])} of '
+                 f'{agg["param_error_comparable_values"]}; out-of-library false claims: '
+                 f'{agg["out_of_library_false_claims"]} of {agg["out_of_library"]}.', '']
+    lines = [*head,
              '| figure | value | goal |', '|---|---|---|',
              f'| cases | {agg["cases"]} | ≥ 24 |',
              f'| top-1 identification (single + form) | {_pct(agg["top1_rate"])} | ≥ 90 % |',
@@ -532,7 +549,7 @@ def results_markdown(results: Sequence[CaseResult], agg: Mapping[str, Any], comm
              f'{_pct(agg["out_of_library_reported_unexplained"])} | all |',
              f'| mean time per case | {agg["mean_case_wall_s"]:.0f} s | |', '',
              '| case | category | drawn | verdict | selected | param. error | held-out gap '
-             'removed (true) | note |', '|---|---|---|---|---|---|---|---|']
+             'removed (true) | at bound | note |', '|---|---|---|---|---|---|---|---|---|']
     for r in results:
         drawn = ', '.join(f'{e.candidate} {e.value:.4g}' for e in r.case.effects) or (
             ', '.join(f'{k}={v:.4g}' for k, v in r.case.overrides.items()) or '—')
@@ -542,6 +559,7 @@ def results_markdown(results: Sequence[CaseResult], agg: Mapping[str, Any], comm
         rem = r.scores.get('held_gap_removed_true')
         lines.append(f'| {r.case.name} | {r.case.category} | {drawn} | {r.verdict} | '
                      f'{" + ".join(r.selected) or "—"} | {perr_txt} | {_pct(rem)} | '
+                     f'{", ".join(r.scores.get("at_bound_terms", [])) or "—"} | '
                      f'{r.case.note} |')
     return '\n'.join(lines) + '\n'
 
@@ -717,41 +735,125 @@ def generate_other_runs(case: Case, *, nominal: str = NOMINAL,
 
 @dataclass(frozen=True)
 class Calibration:
-    """The model the cases are diagnosed against and how it was obtained."""
+    """The model the other-bench cases are diagnosed against and how it was obtained.
+
+    Attributes
+    ----------
+    model
+        Profile name or :class:`PlantParams` given to :func:`diagnose` as ``model``.
+    method
+        How it was obtained (one line, for the report).
+    wall_s
+        Wall time of the calibration, s.
+    healthy_verdict
+        Verdict of the healthy runs against the nominal model (the form gap).
+    healthy_gap_nominal
+        Held-out excess NRMSE (all signals) of the healthy runs against the nominal model.
+    healthy_gap_calibrated
+        The same against the calibrated model ("model vs healthy bench" left over).
+    terms
+        What the calibration changed (candidate names with their fitted text).
+    """
 
     model: Any
     method: str
     wall_s: float = 0.0
     healthy_verdict: str = ''
-    healthy_gap_held_out: float | None = None
+    healthy_gap_nominal: float | None = None
+    healthy_gap_calibrated: float | None = None
+    terms: tuple[str, ...] = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        return {'model': self.model if isinstance(self.model, str) else 'calibrated',
+                'method': self.method, 'wall_s': self.wall_s,
+                'healthy_verdict': self.healthy_verdict,
+                'healthy_gap_nominal': self.healthy_gap_nominal,
+                'healthy_gap_calibrated': self.healthy_gap_calibrated,
+                'terms': list(self.terms)}
+
+
+def _held_gap(dg: Diagnosis, after: bool) -> float:
+    gap = dg.gap_after if after else dg.gap_before
+    return float(gap['held_out'].get('overall_excess_nrmse') or 0.0)
+
+
+def model_from_diagnosis(dg: Diagnosis, nominal: str | PlantParams = NOMINAL) -> PlantParams:
+    """The nominal model with the diagnosis's selected terms folded in (their plant
+    changes in selection order; a fitted set-point delay is not a plant parameter and is
+    left out)."""
+    params = nominal if isinstance(nominal, PlantParams) else load_profile(nominal)
+    for term in dg.selected:
+        over = {k: v for k, v in term['plant_changes'].items() if k != 'delay_periods'}
+        if over:
+            params = params.with_overrides(over)
+    return params
+
+
+CALIBRATION_METHODS = ('auto', 'calibrate', 'diagnose', 'none')
+"""``calibrate``: :func:`sea_diagnosis.calibrate.calibrate` (the joint grey-box fit);
+``diagnose``: the interim stand-in, the healthy runs diagnosed against the nominal model
+with its selected terms folded in; ``none``: the nominal model; ``auto``: ``calibrate``
+when the package has it, else ``diagnose``."""
 
 
 def calibrate_on_healthy(*, nominal: str = NOMINAL, bag_dir: str | Path | None = None,
-                         out_dir: str | Path | None = None, use: str = 'auto',
-                         jobs: int = 2) -> Calibration:
-    """Calibrate the model on the other bench's healthy runs (one call).
+                         out_dir: str | Path | None = None, method: str = 'auto',
+                         jobs: int = 2, plans: Mapping[str, ExperimentPlan] | None = None,
+                         progress: Callable[[str], None] | None = None) -> Calibration:
+    """Calibrate the model on the other bench's healthy runs (:data:`HEALTHY_SEED`).
 
-    ``use='auto'``: :func:`sea_diagnosis.calibrate.calibrate` when the package has it,
-    else the nominal model unchanged (``method`` says which); ``use='none'``: the
-    nominal model.
+    The healthy runs are always diagnosed against ``nominal`` first: that is the gap
+    "model vs healthy bench" before calibration.  ``method``: see
+    :data:`CALIBRATION_METHODS`.
     """
+    if method not in CALIBRATION_METHODS:
+        raise ValueError(f'calibration method {method!r}: one of {CALIBRATION_METHODS}')
     t0 = time.perf_counter()
-    if use != 'none':
+    plans = plans or experiment_plans()
+    healthy = Case('o_healthy', 'control', (), {}, 0, HEALTHY_SEED, 'healthy', 'other')
+    runs = generate_other_runs(healthy, nominal=nominal, bag_dir=bag_dir, plans=plans)
+    train = [r.label for r, lab in zip(runs, plans) if lab in TRAIN]
+    dg = diagnose(runs, nominal, train=train,
+                  options=DiagnosisOptions(jobs=jobs, progress=progress))
+    if out_dir is not None:
+        from .report import write_diagnosis_report
+
+        write_diagnosis_report(dg, runs, Path(out_dir) / 'healthy_vs_nominal')
+    gap_nominal = _held_gap(dg, after=False)
+    cal_mod = None
+    if method in ('auto', 'calibrate'):
         try:
             from . import calibrate as cal_mod  # noqa: PLC0415  (lands with the calibration)
         except ImportError:
             cal_mod = None
-        if cal_mod is not None and hasattr(cal_mod, 'calibrate'):
-            healthy = Case('o_healthy', 'control', (), {}, 0, HEALTHY_SEED, 'healthy', 'other')
-            runs = generate_other_runs(healthy, nominal=nominal, bag_dir=bag_dir)
-            train = [r.label for r, lab in zip(runs, experiment_plans()) if lab in TRAIN]
-            out = None if out_dir is None else Path(out_dir) / 'calibrated.yaml'
-            model = cal_mod.calibrate(runs, nominal, train=train, out=out, jobs=jobs)
-            return Calibration(model, f'calibrate on the healthy runs (seed {HEALTHY_SEED})',
-                               time.perf_counter() - t0)
-    return Calibration(nominal, f'none: diagnosed against {nominal} (no calibrate available)'
-                       if use == 'auto' else f'none: diagnosed against {nominal}',
-                       time.perf_counter() - t0)
+        if cal_mod is None or not hasattr(cal_mod, 'calibrate'):
+            if method == 'calibrate':
+                raise ValueError('calibration method calibrate: sea_diagnosis.calibrate '
+                                 'is not installed')
+            cal_mod = None
+    if cal_mod is not None:
+        out = None if out_dir is None else Path(out_dir) / 'calibrated.yaml'
+        model = cal_mod.calibrate(runs, nominal, train=train, out=out, jobs=jobs)
+        how = f'calibrate on the healthy runs (seed {HEALTHY_SEED})'
+        terms: tuple[str, ...] = ()
+    elif method == 'none':
+        model, how, terms = nominal, f'none: diagnosed against {nominal}', ()
+    else:
+        model = model_from_diagnosis(dg, nominal)
+        terms = tuple(f'{t["name"]} {t["estimate_text"]}' for t in dg.selected)
+        how = (f'interim: the healthy runs (seed {HEALTHY_SEED}) diagnosed against {nominal}, '
+               'selected terms folded in' + (f' ({"; ".join(terms)})' if terms else
+                                             ' (none selected)'))
+    if model is nominal:
+        gap_cal = gap_nominal
+    elif cal_mod is None:
+        gap_cal = _held_gap(dg, after=True)
+    else:
+        check = diagnose(runs, model, train=train,
+                         options=DiagnosisOptions(jobs=jobs, max_terms=1))
+        gap_cal = _held_gap(check, after=False)
+    return Calibration(model, how, time.perf_counter() - t0, dg.verdict, gap_nominal,
+                       gap_cal, terms)
 
 
 def run_other_case(case: Case, calibration: Calibration, *,
@@ -770,3 +872,10 @@ def run_other_case(case: Case, calibration: Calibration, *,
     return CaseResult(case, dg.verdict, dg.selected_names(),
                       dg.selected_names()[0] if dg.selected else None, scores,
                       time.perf_counter() - t0, dg)
+
+
+QUICK_EXACT = ('pump_leakage_1', 'control_1', 'current_loop_lag')
+"""The quick exact-form set: one effect, a control, one effect outside the library."""
+QUICK_OTHER = ('o_control_1', 'o_delay_5ms', 'o_backlash')
+"""The quick other-bench set (tests, a first look): a control, a single effect the library
+has a candidate for, an effect outside it."""

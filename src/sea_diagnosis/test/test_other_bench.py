@@ -108,3 +108,24 @@ def test_static_spring_torque_against_deflection(backlash_rad: float) -> None:
         if deflection > 0.08 and backlash_rad == 0.0:
             assert linear - torque > 0.5
     assert static_spring_torque_nm(spec, 0.4 * backlash_rad) == 0.0
+
+
+@pytest.mark.parametrize('delay_periods', [1, 5])
+def test_set_point_delay_is_whole_periods(delay_periods: int) -> None:
+    """A set-point step reaches the current loop exactly ``delay_periods`` periods later
+    than on the undelayed bench, with the same response after it."""
+    spec = healthy_spec(**QUIET)
+    currents = []
+    for delay in (0, delay_periods):
+        bench = OtherBench(spec, delay_periods=delay)
+        trace = []
+        for k in range(30):
+            bench.step(1.0 if k >= 10 else 0.0, True)
+            trace.append(bench.truth_vector()[0])
+        currents.append(np.array(trace))
+    base, late = currents
+    first = int(np.argmax(base > 0.01))
+    assert first == 10
+    assert int(np.argmax(late > 0.01)) == first + delay_periods
+    np.testing.assert_allclose(late[first + delay_periods:], base[first:30 - delay_periods],
+                               rtol=1e-9, atol=1e-12)

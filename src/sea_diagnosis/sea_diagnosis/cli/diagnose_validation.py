@@ -3,6 +3,11 @@
 ``ros2 run sea_diagnosis diagnose_validation --out DIR --jobs 2`` (or
 ``python -m sea_diagnosis.cli.diagnose_validation``); the harness itself is
 :mod:`sea_diagnosis.validation`, the method and figures ``docs/diagnosis-validation.md``.
+
+``--bench exact`` (default): benches that are the model plus the drawn change.
+``--bench other``: the independent emulator (:mod:`sea_diagnosis.other_bench`), calibrated
+first on its healthy runs (``--calibration``), then every case diagnosed against the
+calibrated model.  ``--quick``: a small case set (the tests' and a first look's).
 """
 
 from __future__ import annotations
@@ -16,10 +21,16 @@ from pathlib import Path
 
 from sea_diagnosis.engine import DiagnosisOptions, default_progress
 from sea_diagnosis.validation import (
+    CALIBRATION_METHODS,
+    QUICK_EXACT,
+    QUICK_OTHER,
     aggregate,
+    calibrate_on_healthy,
     draw_cases,
+    other_cases,
     results_markdown,
     run_case,
+    run_other_case,
     thesis_case,
 )
 
@@ -37,6 +48,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--no-bags', action='store_true',
                         help='keep the runs in memory (skip writing and reading bags)')
     parser.add_argument('--quiet', action='store_true', help='no progress lines')
+    parser.add_argument('--bench', choices=('exact', 'other'), default='exact',
+                        help='exact: the model plus the drawn change; other: the independent '
+                             'emulator, calibrated on its healthy runs first')
+    parser.add_argument('--calibration', choices=CALIBRATION_METHODS, default='auto',
+                        help='how the other bench is calibrated (default auto: calibrate when '
+                             'installed, else the healthy runs diagnosed and folded in)')
+    parser.add_argument('--quick', action='store_true',
+                        help='a small case set (control, one effect, one out of library)')
     parser.add_argument('--thesis', action='store_true',
                         help='only the thesis case: thesis_bench bags against as_built and '
                              'thesis_sim (reports in OUT/thesis)')
@@ -55,36 +74,52 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(f'  {s["step"]}. {s["name"]} {s["estimate_text"]}; held-out excess after '
                       f'{after:.3f}, final model without it {without:.3f}')
         return 0
-    cases = draw_cases(args.seed)
-    if args.cases:
+    cases = other_cases() if args.bench == 'other' else draw_cases(args.seed)
+    wanted = args.cases or (list(QUICK_OTHER if args.bench == 'other' else QUICK_EXACT)
+                            if args.quick else None)
+    if wanted:
         known = {c.name for c in cases}
-        unknown = [c for c in args.cases if c not in known]
+        unknown = [c for c in wanted if c not in known]
         if unknown:
             print(f'error: unknown case {unknown[0]!r} (known: {", ".join(sorted(known))})',
                   file=sys.stderr)
             return 2
-        cases = [c for c in cases if c.name in args.cases]
+        cases = [c for c in cases if c.name in wanted]
     bag_root = None if args.no_bags else out / 'bags'
     results = []
     t0 = time.perf_counter()
+    calibration = None
+    if args.bench == 'other':
+        calibration = calibrate_on_healthy(
+            bag_dir=None if bag_root is None else bag_root / 'o_healthy',
+            out_dir=out / 'calibration', method=args.calibration, jobs=args.jobs,
+            progress=None if args.quiet else default_progress('calibration'))
+        print(f'[validation {time.perf_counter() - t0:7.1f} s] calibration: '
+              f'{calibration.method}; healthy held-out excess NRMSE vs nominal '
+              f'{calibration.healthy_gap_nominal:.3f}, vs calibrated '
+              f'{calibration.healthy_gap_calibrated:.3f}', file=sys.stderr, flush=True)
     for i, case in enumerate(cases, 1):
         prog = None if args.quiet else default_progress(f'{case.name}')
         opts = DiagnosisOptions(jobs=args.jobs, progress=prog)
-        res = run_case(case, options=opts, bag_root=bag_root)
+        if calibration is not None:
+            res = run_other_case(case, calibration, options=opts, bag_root=bag_root)
+        else:
+            res = run_case(case, options=opts, bag_root=bag_root)
         results.append(res)
         print(f'[validation {time.perf_counter() - t0:7.1f} s] case {i}/{len(cases)} '
               f'{case.name}: {res.verdict}, selected {res.selected or "nothing"}; '
               f'{json.dumps(res.scores, default=str)}', file=sys.stderr, flush=True)
     agg = aggregate(results)
-    command = 'ros2 run sea_diagnosis diagnose_validation ' + ' '.join(
+    command = 'python -m sea_diagnosis.cli.diagnose_validation ' + ' '.join(
         argv if argv is not None else sys.argv[1:])
     (out / 'results.json').write_text(json.dumps(
-        {'aggregate': agg, 'cases': [r.to_dict() for r in results], 'command': command},
+        {'aggregate': agg, 'cases': [r.to_dict() for r in results], 'command': command,
+         'bench': args.bench,
+         'calibration': calibration.to_dict() if calibration is not None else None},
         indent=1, default=str))
-    (out / 'results.md').write_text(results_markdown(results, agg, command))
+    (out / 'results.md').write_text(results_markdown(results, agg, command, calibration))
     print(json.dumps(agg, indent=1))
     return 0
-
 
 
 if __name__ == '__main__':
