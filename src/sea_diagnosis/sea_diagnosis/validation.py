@@ -702,7 +702,11 @@ def other_cases() -> list[Case]:
     cases.append(Case('o_thesis_like', 'combination', tuple(effects), thesis, 0, next(seeds),
                       'leakage x 5, air 2 %, vane friction x 10, sensor dead band 1 N·m',
                       'other'))
-    return cases
+    # a run cut short has covered every kind of effect first
+    first = ('o_control_1', 'o_leakage_large', 'o_air_3pct', 'o_vane_friction_4',
+             'o_delay_5ms', 'o_stiffness_085', 'o_backlash', 'o_hose_compliance',
+             'o_deadband', 'o_pump_friction_6')
+    return sorted(cases, key=lambda c: first.index(c.name) if c.name in first else len(first))
 
 
 def generate_other_runs(case: Case, *, nominal: str = NOMINAL,
@@ -764,7 +768,9 @@ class Calibration:
     terms: tuple[str, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
-        return {'model': self.model if isinstance(self.model, str) else 'calibrated',
+        model = self.model if isinstance(self.model, str) else (
+            f'{self.model.profile} + {len(self.model.overrides)} calibrated values')
+        return {'model': model,
                 'method': self.method, 'wall_s': self.wall_s,
                 'healthy_verdict': self.healthy_verdict,
                 'healthy_gap_nominal': self.healthy_gap_nominal,
@@ -787,6 +793,21 @@ def model_from_diagnosis(dg: Diagnosis, nominal: str | PlantParams = NOMINAL) ->
         if over:
             params = params.with_overrides(over)
     return params
+
+
+def write_profile(params: PlantParams, path: str | Path, base: str = NOMINAL,
+                  comment: str = '') -> Path:
+    """``params`` as a profile YAML: ``base`` plus its overrides (usable as ``--model``)."""
+    import yaml
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    body = {'base': base, **{k: (float(v) if isinstance(v, (int, float, np.floating))
+                                 and not isinstance(v, bool) else v)
+                             for k, v in sorted(params.overrides.items())}}
+    head = ''.join(f'# {line}\n' for line in comment.splitlines())
+    path.write_text(head + yaml.safe_dump(body, sort_keys=False))
+    return path
 
 
 CALIBRATION_METHODS = ('auto', 'calibrate', 'diagnose', 'none')
@@ -844,6 +865,8 @@ def calibrate_on_healthy(*, nominal: str = NOMINAL, bag_dir: str | Path | None =
         how = (f'interim: the healthy runs (seed {HEALTHY_SEED}) diagnosed against {nominal}, '
                'selected terms folded in' + (f' ({"; ".join(terms)})' if terms else
                                              ' (none selected)'))
+    if out_dir is not None and isinstance(model, PlantParams):
+        write_profile(model, Path(out_dir) / 'calibrated.yaml', nominal, how)
     if model is nominal:
         gap_cal = gap_nominal
     elif cal_mod is None:

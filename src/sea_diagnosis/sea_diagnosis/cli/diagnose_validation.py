@@ -18,12 +18,14 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from sea_diagnosis.engine import DiagnosisOptions, default_progress
 from sea_diagnosis.validation import (
     CALIBRATION_METHODS,
     QUICK_EXACT,
     QUICK_OTHER,
+    Calibration,
     aggregate,
     calibrate_on_healthy,
     draw_cases,
@@ -33,6 +35,19 @@ from sea_diagnosis.validation import (
     run_other_case,
     thesis_case,
 )
+from sea_plant_sim.params import load_profile
+
+
+def _write(out: Path, results: Sequence, command: str, bench: str, calibration: Any,
+           done: bool) -> None:
+    """results.json and results.md after every case (a cut-off run keeps what it did)."""
+    agg = aggregate(results)
+    (out / 'results.json').write_text(json.dumps(
+        {'aggregate': agg, 'cases': [r.to_dict() for r in results], 'command': command,
+         'bench': bench, 'complete': done,
+         'calibration': calibration.to_dict() if calibration is not None else None},
+        indent=1, default=str))
+    (out / 'results.md').write_text(results_markdown(results, agg, command, calibration))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -54,6 +69,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--calibration', choices=CALIBRATION_METHODS, default='auto',
                         help='how the other bench is calibrated (default auto: calibrate when '
                              'installed, else the healthy runs diagnosed and folded in)')
+    parser.add_argument('--calibrated', default=None, metavar='YAML',
+                        help='other bench: diagnose against this calibrated profile (e.g. '
+                             'OUT/calibration/calibrated.yaml of an earlier run) instead of '
+                             'calibrating again')
     parser.add_argument('--quick', action='store_true',
                         help='a small case set (control, one effect, one out of library)')
     parser.add_argument('--thesis', action='store_true',
@@ -86,10 +105,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 2
         cases = [c for c in cases if c.name in wanted]
     bag_root = None if args.no_bags else out / 'bags'
-    results = []
+    command = 'python -m sea_diagnosis.cli.diagnose_validation ' + ' '.join(
+        argv if argv is not None else sys.argv[1:])
+    results: list = []
     t0 = time.perf_counter()
     calibration = None
-    if args.bench == 'other':
+    if args.bench == 'other' and args.calibrated:
+        calibration = Calibration(load_profile(args.calibrated),
+                                  f'given: {Path(args.calibrated).name}')
+        print(f'[validation] diagnosing against {args.calibrated}', file=sys.stderr)
+    elif args.bench == 'other':
         calibration = calibrate_on_healthy(
             bag_dir=None if bag_root is None else bag_root / 'o_healthy',
             out_dir=out / 'calibration', method=args.calibration, jobs=args.jobs,
@@ -109,16 +134,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f'[validation {time.perf_counter() - t0:7.1f} s] case {i}/{len(cases)} '
               f'{case.name}: {res.verdict}, selected {res.selected or "nothing"}; '
               f'{json.dumps(res.scores, default=str)}', file=sys.stderr, flush=True)
-    agg = aggregate(results)
-    command = 'python -m sea_diagnosis.cli.diagnose_validation ' + ' '.join(
-        argv if argv is not None else sys.argv[1:])
-    (out / 'results.json').write_text(json.dumps(
-        {'aggregate': agg, 'cases': [r.to_dict() for r in results], 'command': command,
-         'bench': args.bench,
-         'calibration': calibration.to_dict() if calibration is not None else None},
-        indent=1, default=str))
-    (out / 'results.md').write_text(results_markdown(results, agg, command, calibration))
-    print(json.dumps(agg, indent=1))
+        _write(out, results, command, args.bench, calibration, done=i == len(cases))
+    print(json.dumps(aggregate(results), indent=1))
     return 0
 
 
