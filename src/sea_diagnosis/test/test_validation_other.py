@@ -1,0 +1,35 @@
+"""The other-bench harness: runs of the independent emulator behind the lab's driver,
+written as bags with the bench withheld, and the delay case's physics in them."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sea_bag.record_bag import from_bag
+from sea_diagnosis.validation import Case, generate_other_runs, other_cases
+from sea_experiments.experiments import build_plan
+
+PLANS = {'open_loop': build_plan('open_loop_sines', {
+    'n_sines': 1, 'sine_duration_s': 1.0, 'rest_s': 0.2, 'settle_s': 0.2,
+    'amplitude_law_nm_hz': 2.0})}
+
+
+def test_delay_case_shifts_the_recorded_run_and_hides_the_bench(tmp_path) -> None:
+    """Open loop, same noise seed: the 5-period delay case's motor angle is the healthy
+    run's, 5 periods later; the bags carry neither the bench description nor its state."""
+    delay = next(c for c in other_cases() if c.name == 'o_delay_5ms')
+    healthy = Case('healthy', 'control', (), {}, 0, delay.noise_seed, '', 'other')
+    runs = {}
+    for case in (healthy, delay):
+        (run,) = generate_other_runs(case, bag_dir=tmp_path / case.name, plans=PLANS)
+        runs[case.name] = run
+        record = from_bag(run.source)
+        assert record.metadata.plant is None
+        assert record.truth is None or np.isnan(record.truth).all()
+    base = runs['healthy'].signals['actuator_angle_rad']
+    late = runs['o_delay_5ms'].signals['actuator_angle_rad']
+    assert np.ptp(base) > 0.01                        # the sines moved the vane
+    misfit = [float(np.sqrt(np.mean((late[lag:] - base[:base.size - lag]) ** 2)))
+              for lag in range(10)]
+    assert int(np.argmin(misfit)) == delay.delay_periods
+    assert misfit[delay.delay_periods] < 0.02 * np.ptp(base)
