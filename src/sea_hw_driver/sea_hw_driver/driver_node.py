@@ -50,7 +50,7 @@ from sea_hw_driver.core import (
     Measurement,
     read_raw_sample,
 )
-from sea_hw_driver.owner import CommandClaim
+from sea_hw_driver.owner import UNKNOWN_NODE, CommandClaim
 from sea_hw_driver.timing import RealtimeDriver, Send
 from sea_msgs_py import contract, messages
 from sea_msgs_py.node import (
@@ -104,6 +104,8 @@ class HardwareDriverNode(Node):
         self.rt = RealtimeDriver(self.core)
         self.claim = CommandClaim(values['command_owner'], values['open_loop_owner'])
         self._latest_sample_ns: int | None = None
+        self._writers_matched = -1
+        self._writers_settled = False
         self.malformed_total = 0
         self._unknown_logged: set[str] = set()
 
@@ -295,9 +297,21 @@ class HardwareDriverNode(Node):
             self.claim.owner_described(enabled)
 
     def _check_writers(self) -> None:
-        """Second writers on the command topic: logged once each, a fault while present."""
+        """Second writers on the command topic: logged once each, a fault while present.
+
+        The graph query costs milliseconds of this process's time on a loaded machine,
+        so it runs only when the number of matched writers changed, or while the last
+        answer was not settled (an endpoint still unnamed, or not all of them listed);
+        the matched count costs about a microsecond.
+        """
+        count = self._command_sub.get_publisher_count()
+        if count == self._writers_matched and self._writers_settled:
+            return
         writers = [(e.node_name, e.node_namespace) for e in
                    self.get_publishers_info_by_topic(contract.TOPIC_MOTOR_COMMAND)]
+        self._writers_matched = count
+        self._writers_settled = (len(writers) == count
+                                 and all(n != UNKNOWN_NODE for n, _ in writers))
         for name in self.claim.update_graph(writers, time.monotonic()):
             self.get_logger().error(f'second writer on {contract.TOPIC_MOTOR_COMMAND}: '
                                     f'node {name} is not the command owner '
