@@ -46,7 +46,7 @@ from sea_bag.run_metadata import (
     STATUS_ABORTED,
 )
 from sea_msgs_py import contract
-from sea_msgs_py.node import EVENTS_QOS, builtin
+from sea_msgs_py.node import EVENTS_QOS, builtin, init_rclpy
 from sea_msgs_py.params import ParamSchema, ParamSpec
 
 NODE_SCHEMA = ParamSchema([
@@ -183,7 +183,11 @@ def main(args: list[str] | None = None) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:  # a missing or broken --params-file: one line, exit 2
+        init_rclpy(args, signal_handler_options=SignalHandlerOptions.NO)
+    except ValueError as exc:
+        print(f'error: {exc}', file=sys.stderr, flush=True)
+        return 2
     stop: list[str] = []
     signal.signal(signal.SIGINT, lambda *_: stop.append('SIGINT (Ctrl-C)'))
     signal.signal(signal.SIGTERM, lambda *_: stop.append('SIGTERM'))

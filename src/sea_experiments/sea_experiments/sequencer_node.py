@@ -48,7 +48,7 @@ from sea_experiments.graph import ExecutableNotFoundError, find_executable
 from sea_experiments.player import PlanInputs
 from sea_experiments.sequencer import Action, BenchView, Sequencer, Step, Timeouts
 from sea_msgs_py import contract, messages
-from sea_msgs_py.node import CONTROL_QOS, EVENTS_QOS, builtin
+from sea_msgs_py.node import CONTROL_QOS, EVENTS_QOS, builtin, init_rclpy
 from sea_msgs_py.params import ParamSchema, ParamSpec
 
 _POSITIVE = dict(lower=0.0, exclusive_lower=True)
@@ -243,7 +243,11 @@ def main(args: list[str] | None = None) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:  # a missing or broken --params-file: one line, exit 2
+        init_rclpy(args, signal_handler_options=SignalHandlerOptions.NO)
+    except ValueError as exc:
+        print(f'error: {exc}', file=sys.stderr, flush=True)
+        return 2
     node = None
     interrupted = []
     signal.signal(signal.SIGINT, lambda *_: interrupted.append('SIGINT (Ctrl-C)'))

@@ -32,18 +32,25 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import re
 import sys
+import tempfile
 from collections.abc import Callable, Mapping
+from pathlib import Path
 from typing import Any
 
 import rclpy
 import rclpy.executors
+import yaml
 from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
     ParameterDescriptor,
     SetParametersResult,
 )
+from rclpy.exceptions import ParameterException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -209,19 +216,113 @@ class DescriptionPublisher:
         self._pub.publish(String(data=json.dumps(payload, default=str)))
 
 
-def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
-    """Init rclpy, build the node, spin until shutdown; refuse bad parameters cleanly.
+class RosArgumentsError(ValueError):
+    """The node's ROS arguments cannot be used (a missing or unparsable params file)."""
 
-    A ``ValueError`` raised while the node is built (a :class:`ParameterError`,
-    or a core's own validation) is printed as one line on stderr and the
-    process exits with status 2.
+
+def _params_files(args: list[str]) -> list[str]:
+    """The ``--params-file`` paths among the ``--ros-args`` of ``args``."""
+    files: list[str] = []
+    in_ros = False
+    for i, arg in enumerate(args):
+        if arg == '--ros-args':
+            in_ros = True
+        elif arg == '--':
+            in_ros = False
+        elif in_ros and arg == '--params-file' and i + 1 < len(args):
+            files.append(args[i + 1])
+    return files
+
+
+def check_params_files(args: list[str]) -> None:
+    """Refuse a ``--params-file`` that is missing or not YAML, naming file and line.
+
+    rcl would refuse it too, but with a log line, a multi-line message and the
+    paths of its own C sources.
+
+    Raises
+    ------
+    RosArgumentsError
+        One line: the file and what is wrong with it.
     """
-    rclpy.init(args=args)
+    for name in _params_files(args):
+        path = Path(name)
+        if not path.is_file():
+            raise RosArgumentsError(f'--params-file {name}: no such file')
+        try:
+            content = yaml.safe_load(path.read_text())
+        except OSError as exc:
+            raise RosArgumentsError(f'--params-file {name}: {exc.strerror}') from None
+        except yaml.YAMLError as exc:
+            mark = getattr(exc, 'problem_mark', None)
+            where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
+            problem = getattr(exc, 'problem', None) or 'not YAML'
+            raise RosArgumentsError(
+                f'--params-file {name}: YAML syntax error{where}: {problem}') from None
+        if not isinstance(content, dict) or not all(
+                isinstance(v, dict) and isinstance(v.get('ros__parameters', {}), dict)
+                for v in content.values()):
+            raise RosArgumentsError(f'--params-file {name}: expected '
+                                    "'<node>: ros__parameters: {name: value, ...}'")
+
+
+def _rcl_reason(exc: Exception) -> str:
+    """rcl's error text without its source locations (``, at /path/file.c:123``)."""
+    text = ' '.join(str(exc).split())
+    text = re.sub(r', at \S+:\d+', '', text)
+    return text.removeprefix('failed to initialize rcl: ')
+
+
+def init_rclpy(args: list[str] | None = None, **kwargs: Any) -> None:
+    """``rclpy.init(args=args, **kwargs)`` that refuses bad ROS arguments in one line.
+
+    The params files are checked first (:func:`check_params_files`).  Whatever
+    else rcl refuses, its own log line on stderr is held back and its error is
+    raised as one line.
+
+    Raises
+    ------
+    RosArgumentsError
+        The arguments cannot be used.
+    """
+    check_params_files(list(sys.argv[1:] if args is None else args))
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as held:
+        os.dup2(held.fileno(), 2)
+        failure = None
+        try:
+            rclpy.init(args=args, **kwargs)
+        except _rclpy.UnknownROSArgsError as exc:
+            failure = f'unknown ROS arguments: {exc}'
+        except _rclpy.RCLError as exc:
+            failure = _rcl_reason(exc)
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        if failure is not None:
+            raise RosArgumentsError(failure)
+        held.seek(0)
+        text = held.read()
+    if text:  # what rcl said while it succeeded still goes to stderr
+        sys.stderr.buffer.write(text)
+        sys.stderr.flush()
+
+
+def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
+    """Init rclpy, build the node, spin until shutdown; refuse bad input cleanly.
+
+    Bad ROS arguments (:func:`init_rclpy`) and a ``ValueError`` raised while
+    the node is built (a :class:`ParameterError`, a core's own validation, a
+    parameter override of the wrong type) are printed as one line on stderr and
+    the process exits with status 2.
+    """
     node = None
     try:
         try:
+            init_rclpy(args)
             node = factory()
-        except ValueError as exc:
+        except (ValueError, ParameterException) as exc:
             print(f'error: {exc}', file=sys.stderr, flush=True)
             return 2
         rclpy.spin(node)

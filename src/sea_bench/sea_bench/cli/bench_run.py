@@ -1,4 +1,4 @@
-"""``bench_run``: the main job — one experiment through the full ROS 2 graph.
+"""``bench_run``: the main job, one experiment through the full ROS 2 graph.
 
 Starts the simulated bench as separate processes in lockstep (``plant_sim``,
 ``hw_driver``, ``torque_controller``) and the ``sequencer`` (which records the
@@ -7,9 +7,9 @@ bag and prints where it is and the headline figures.
 
 Examples
 --------
-``bench_run`` (default: a shortened large-force bandwidth sweep on thesis_sim)
-``bench_run spring_calibration --profile thesis_bench``
-``bench_run small_force_bandwidth --set n_sines=5 --set n_cycles=20``
+  ``bench_run``   (a shortened large-force bandwidth sweep on thesis_sim)
+  ``bench_run spring_calibration --profile thesis_bench``
+  ``bench_run small_force_bandwidth --set n_sines=5 --set n_cycles=20``
 """
 
 from __future__ import annotations
@@ -22,28 +22,52 @@ from pathlib import Path
 
 from sea_bag.run_metadata import STATUS_COMPLETED
 from sea_experiments import bench
+from sea_experiments.cli import catalogue
 from sea_experiments.experiments import build_plan
 from sea_experiments.graph import ExecutableNotFoundError, Graph, isolated_env, ros_args
 from sea_experiments.launch_bench import start_simulated_bench
-from sea_msgs_py.cli import CliError, fail, parse_assignments
+from sea_msgs_py.cli import ArgumentParser, CliError, fail, parse_assignments
 
 DEFAULT_EXPERIMENT = 'large_force_bandwidth'
+MAX_DOMAIN_ID = 232  # the largest ROS_DOMAIN_ID DDS allows on Linux
 DEFAULT_PARAMS = {'large_force_bandwidth': {'n_sines': 6, 'n_cycles': 10, 'settling_s': 1.0}}
 
 
+def _domain_id(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected an integer, got {text!r}') from None
+    if not 0 <= value <= MAX_DOMAIN_ID:
+        raise argparse.ArgumentTypeError(f'must be 0..{MAX_DOMAIN_ID}, got {value}')
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog='bench_run', description=__doc__.split('\n\n')[0],
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('experiment', nargs='?', default=DEFAULT_EXPERIMENT)
-    parser.add_argument('--profile', default='thesis_sim', help='plant profile (thesis_sim)')
+    doc = __doc__.split('\n\n', 1)
+    parser = ArgumentParser(prog='bench_run', description=doc[0],
+                            epilog=doc[1] + '\n' + catalogue())
+    parser.add_argument('experiment', nargs='?', default=DEFAULT_EXPERIMENT,
+                        help=f'experiment name, listed below (default {DEFAULT_EXPERIMENT})')
+    parser.add_argument('--profile', default='thesis_sim', metavar='PROFILE',
+                        help='plant profile of the simulated bench, listed below, or the '
+                        'path of a profile YAML (default thesis_sim)')
     parser.add_argument('--set', action='append', metavar='KEY=VALUE',
                         help='experiment parameter (repeatable); without any, the main '
                         'job shortens the default sweep to 6 sines x 10 cycles')
-    parser.add_argument('--plant-set', action='append', metavar='KEY=VALUE')
-    parser.add_argument('--bag-dir', default='bags')
-    parser.add_argument('--log-dir', default='log/bench_run')
-    parser.add_argument('--domain-id', type=int, default=None)
-    parser.add_argument('--no-analysis', action='store_true')
+    parser.add_argument('--plant-set', action='append', metavar='KEY=VALUE',
+                        help='plant parameter override (repeatable), e.g. '
+                        'fluid.air_fraction=0.02')
+    parser.add_argument('--bag-dir', default='bags', metavar='DIR',
+                        help='directory for the run bag (default bags)')
+    parser.add_argument('--log-dir', default='log/bench_run', metavar='DIR',
+                        help='node logs and parameter files go to DIR/<stamp>/ '
+                        '(default log/bench_run)')
+    parser.add_argument('--domain-id', type=_domain_id, default=None, metavar='ID',
+                        help='ROS_DOMAIN_ID of the graph (default: a free one on this '
+                        'machine)')
+    parser.add_argument('--no-analysis', action='store_true',
+                        help='record only; do not analyse the bag')
     return parser
 
 

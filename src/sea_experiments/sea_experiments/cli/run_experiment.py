@@ -1,11 +1,11 @@
-"""``run_experiment``: run named experiments offline (no ROS graph) and record bags.
+r"""``run_experiment``: run named experiments offline (no ROS graph) and record bags.
 
 Examples
 --------
-``ros2 run sea_experiments run_experiment large_force_bandwidth --profile thesis_sim``
-``ros2 run sea_experiments run_experiment all --profile thesis_bench --bag-dir bags``
-``ros2 run sea_experiments run_experiment open_loop_sines --set amplitude_nm=12
---plant-set fluid.air_fraction=0.02``
+  ``ros2 run sea_experiments run_experiment large_force_bandwidth --profile thesis_sim``
+  ``ros2 run sea_experiments run_experiment all --profile thesis_bench --bag-dir bags``
+  ``ros2 run sea_experiments run_experiment open_loop_sines --set amplitude_nm=12 \
+      --plant-set fluid.air_fraction=0.02``
 
 Same signal code, controller class, driver core and plant model as the graph;
 much faster than real time.  Each run writes one bag (mcap by default) and
@@ -20,19 +20,20 @@ import time
 
 from sea_bag.run_metadata import STATUS_COMPLETED
 from sea_experiments import bench
+from sea_experiments.cli import catalogue
 from sea_experiments.experiments import EXPERIMENTS, build_plan
 from sea_experiments.offline import run_plan
 from sea_experiments.player import RunEvent
 from sea_experiments.recording import write_record_bag
 from sea_msgs_py import contract
-from sea_msgs_py.cli import CliError, fail, parse_assignments
+from sea_msgs_py.cli import ArgumentParser, CliError, fail, parse_assignments, positive_float
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog='run_experiment', description=__doc__.split('\n\n')[0],
-        formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('experiment', help=f"one of {', '.join(sorted(EXPERIMENTS))}, or all")
+    doc = __doc__.split('\n\n', 1)
+    parser = ArgumentParser(prog='run_experiment', description=doc[0],
+                            epilog=doc[1] + '\n' + catalogue())
+    parser.add_argument('experiment', help='experiment name (listed below), or all')
     parser.add_argument('--profile', default='thesis_sim',
                         help='plant profile name or YAML path (default thesis_sim)')
     parser.add_argument('--set', action='append', metavar='KEY=VALUE',
@@ -45,11 +46,13 @@ def build_parser() -> argparse.ArgumentParser:
                         help='driver parameter override, e.g. spring_torque_limit_nm=500 '
                         '(the unprotected physics)')
     parser.add_argument('--bag-dir', default='bags', help='directory for the bags')
-    parser.add_argument('--storage', default='mcap', choices=('mcap', 'sqlite3'))
-    parser.add_argument('--duration', type=float, default=None,
-                        help='stop after this many seconds of the run')
-    parser.add_argument('--rate', type=float, default=contract.CONTROL_RATE_HZ_DEFAULT,
-                        help='control rate, Hz')
+    parser.add_argument('--storage', default='mcap', choices=('mcap', 'sqlite3'),
+                        help='bag storage (default mcap)')
+    parser.add_argument('--duration', type=positive_float, default=None, metavar='S',
+                        help='stop after this many seconds of the run (default: whole plan)')
+    parser.add_argument('--rate', type=positive_float, metavar='HZ',
+                        default=contract.CONTROL_RATE_HZ_DEFAULT,
+                        help=f'control rate, Hz (default {contract.CONTROL_RATE_HZ_DEFAULT:g})')
     parser.add_argument('--quiet', action='store_true', help='no progress lines')
     return parser
 
