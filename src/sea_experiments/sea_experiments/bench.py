@@ -12,10 +12,23 @@ for that profile this derivation changes nothing.)
 from __future__ import annotations
 
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 from sea_controller.law import drive_limit_nm
+from sea_msgs_py import contract
 from sea_plant_sim.params import PlantParams, load_profile
+
+CLOCK_MODES = ('lockstep', 'realtime')
+"""How a simulated bench keeps time: ``lockstep`` (the plant's simulated ``/clock``,
+the nodes on sim time) or ``realtime`` (the wall clock)."""
+
+SIMULATED_BENCH_NODES = {
+    'plant_sim': ('sea_plant_sim', 'plant_sim'),
+    'hw_driver': ('sea_hw_driver', 'hw_driver'),
+    'torque_controller': ('sea_controller', 'torque_controller'),
+}
+"""The simulated bench's nodes, in start order: node name -> (package, executable)."""
 
 
 def driver_config(plant: PlantParams, **overrides: Any) -> dict[str, Any]:
@@ -82,3 +95,122 @@ def bench_plant(profile: str | PlantParams, plan: Any = None,
     if isinstance(profile, PlantParams):
         return profile.with_overrides(merged) if merged else profile
     return load_profile(profile, merged or None)
+
+
+def node_parameters(plant: PlantParams, *, clock_mode: str = 'lockstep',
+                    controller: Mapping[str, Any] | None = None,
+                    driver: Mapping[str, Any] | None = None,
+                    control_rate_hz: float = contract.CONTROL_RATE_HZ_DEFAULT
+                    ) -> dict[str, dict[str, Any]]:
+    """The parameters of each node of :data:`SIMULATED_BENCH_NODES` for ``plant``.
+
+    The one derivation behind the main job's parameter files, ``bench.launch.py``
+    and the installed ``config/<profile>_<clock_mode>.yaml``.  Names are flat
+    (``plant.fluid.air_fraction``); a parameter file nests them by dots.
+
+    Parameters
+    ----------
+    plant
+        The simulated hardware (profile and overrides).
+    clock_mode
+        One of :data:`CLOCK_MODES`.
+    controller, driver
+        Settings over the derived controller and driver configuration.
+    control_rate_hz
+        Control rate of plant and controller, Hz.
+
+    Raises
+    ------
+    ValueError
+        An unknown ``clock_mode`` or a rate that is not positive.
+    """
+    if clock_mode not in CLOCK_MODES:
+        raise ValueError(f'clock_mode {clock_mode!r}: must be one of {", ".join(CLOCK_MODES)}')
+    if not control_rate_hz > 0.0:
+        raise ValueError(f'control_rate_hz {control_rate_hz!r}: must be > 0')
+    sim_time = clock_mode == 'lockstep'
+    return {
+        'plant_sim': {'profile': plant.profile, 'clock_mode': clock_mode,
+                      'control_rate_hz': float(control_rate_hz),
+                      **{f'plant.{k}': v for k, v in plant.overrides.items()}},
+        'hw_driver': {**driver_config(plant, **(driver or {})), 'use_sim_time': sim_time},
+        'torque_controller': {**controller_config(plant, controller), 'use_sim_time': sim_time,
+                              'control_rate_hz': float(control_rate_hz)},
+    }
+
+
+def sequencer_parameters(experiment: str, experiment_params: Mapping[str, Any], *,
+                         clock_mode: str = 'lockstep', bag_dir: str | Path = 'bags'
+                         ) -> dict[str, Any]:
+    """The ``sequencer`` node's parameters for one run on a simulated bench.
+
+    The experiment's own parameters go beside the node's (the node tells them
+    apart); ``bag_dir`` is made absolute, so the bag lands where the caller meant
+    whatever the node's working directory.
+    """
+    if clock_mode not in CLOCK_MODES:
+        raise ValueError(f'clock_mode {clock_mode!r}: must be one of {", ".join(CLOCK_MODES)}')
+    return {'experiment': experiment, 'use_sim_time': clock_mode == 'lockstep',
+            'bag_dir': str(Path(bag_dir).resolve()), **experiment_params}
+
+
+def nest_parameters(flat: Mapping[str, Any]) -> dict[str, Any]:
+    """``{'a.b': 1.0}`` -> ``{'a': {'b': 1.0}}``, the nesting of a ROS parameter file.
+
+    numpy scalars become Python numbers (a parameter file is plain YAML).
+    """
+    out: dict[str, Any] = {}
+    for key, value in flat.items():
+        node = out
+        parts = key.split('.')
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = value.item() if hasattr(value, 'item') else value
+    return out
+
+
+def params_document(parameters: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
+    """``{node: {name: value}}`` as a ``--params-file`` document
+    (``node: {ros__parameters: {...}}``)."""
+    return {node: {'ros__parameters': nest_parameters(values)}
+            for node, values in parameters.items()}
+
+
+def config_file_name(profile: str, clock_mode: str) -> str:
+    """Name of the installed parameter file of ``profile`` in ``clock_mode``."""
+    return f'{profile}_{clock_mode}.yaml'
+
+
+def config_text(profile: str, clock_mode: str) -> str:
+    """The parameter file of the simulated bench for ``profile`` in ``clock_mode``.
+
+    One ``--params-file`` for all three nodes (each reads its own section), as
+    :func:`node_parameters` derives them for the profile as shipped (the
+    profile's own output mode, no overrides).
+    """
+    import yaml
+
+    document = params_document(node_parameters(bench_plant(profile), clock_mode=clock_mode))
+    name = config_file_name(profile, clock_mode)
+    header = (
+        f'# Simulated bench, plant profile {profile}, clock mode {clock_mode}: the parameters\n'
+        '# of plant_sim, hw_driver and torque_controller as the main job derives them\n'
+        '# (generated when the package is built, by sea_experiments.bench.node_parameters).\n'
+        '# Use with any of the three, for example\n'
+        '#   ros2 run sea_plant_sim plant_sim --ros-args --params-file \\\n'
+        f'#     "$(ros2 pkg prefix sea_experiments)/share/sea_experiments/config/{name}"\n')
+    return header + yaml.safe_dump(document, sort_keys=True)
+
+
+def write_config_files(directory: Path) -> list[Path]:
+    """Write :func:`config_text` for every shipped profile and clock mode into ``directory``."""
+    from sea_plant_sim.params import available_profiles
+
+    directory.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for profile in available_profiles():
+        for clock_mode in CLOCK_MODES:
+            path = directory / config_file_name(profile, clock_mode)
+            path.write_text(config_text(profile, clock_mode))
+            paths.append(path)
+    return paths

@@ -2,7 +2,8 @@
 
 :func:`start_simulated_bench` starts ``plant_sim``, ``hw_driver`` and
 ``torque_controller`` from their ament-index paths with parameter files
-derived consistently from one plant profile (:mod:`sea_experiments.bench`).
+derived from one plant profile by :func:`sea_experiments.bench.node_parameters`
+(as ``ros2 launch sea_experiments bench.launch.py`` does).
 """
 
 from __future__ import annotations
@@ -19,23 +20,10 @@ from sea_msgs_py import contract
 from sea_plant_sim.params import PlantParams
 
 
-def _nest(flat: Mapping[str, Any]) -> dict[str, Any]:
-    """``{'a.b': 1}`` -> ``{'a': {'b': 1}}`` (ROS parameter files nest by dots)."""
-    out: dict[str, Any] = {}
-    for key, value in flat.items():
-        node = out
-        parts = key.split('.')
-        for part in parts[:-1]:
-            node = node.setdefault(part, {})
-        node[parts[-1]] = value
-    return out
-
-
 def write_params_file(path: Path, node_name: str, params: Mapping[str, Any]) -> Path:
-    """Write a ``--params-file`` YAML for ``node_name``."""
+    """Write a ``--params-file`` YAML for ``node_name`` (flat ``params``, nested by dots)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    plain = {k: (float(v) if isinstance(v, float) else v) for k, v in params.items()}
-    path.write_text(yaml.safe_dump({node_name: {'ros__parameters': _nest(plain)}},
+    path.write_text(yaml.safe_dump(bench.params_document({node_name: params}),
                                    sort_keys=True))
     return path
 
@@ -49,21 +37,10 @@ def start_simulated_bench(graph: Graph, plant: PlantParams, *, clock_mode: str =
 
     Returns the parameter files written (in ``graph.log_dir``).
     """
-    sim_time = clock_mode == 'lockstep'
-    files = {
-        'plant_sim': write_params_file(
-            graph.log_dir / 'plant_sim.yaml', 'plant_sim',
-            {'profile': plant.profile, 'clock_mode': clock_mode,
-             'control_rate_hz': float(control_rate_hz),
-             **{f'plant.{k}': v for k, v in plant.overrides.items()}}),
-        'hw_driver': write_params_file(
-            graph.log_dir / 'hw_driver.yaml', 'hw_driver',
-            {**bench.driver_config(plant, **(driver or {})), 'use_sim_time': sim_time}),
-        'torque_controller': write_params_file(
-            graph.log_dir / 'torque_controller.yaml', 'torque_controller',
-            {**bench.controller_config(plant, controller), 'use_sim_time': sim_time,
-             'control_rate_hz': float(control_rate_hz)}),
-    }
+    parameters = bench.node_parameters(plant, clock_mode=clock_mode, controller=controller,
+                                       driver=driver, control_rate_hz=control_rate_hz)
+    files = {name: write_params_file(graph.log_dir / f'{name}.yaml', name, values)
+             for name, values in parameters.items()}
     for name, path in files.items():
         graph.start_bench(name, ros_args(params_file=path))
     return files

@@ -89,9 +89,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with graph:
             start_simulated_bench(graph, plant)
-            seq = graph.start_bench('sequencer', ros_args({
-                'experiment': plan.name, 'use_sim_time': True,
-                'bag_dir': str(Path(args.bag_dir).resolve()), **params}))
+            seq = graph.start_bench('sequencer', ros_args(bench.sequencer_parameters(
+                plan.name, params, bag_dir=args.bag_dir)))
             shown = 0
             while seq.alive():
                 time.sleep(1.0)
