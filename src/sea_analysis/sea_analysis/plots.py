@@ -280,8 +280,8 @@ def _decimate(t: np.ndarray, *ys: np.ndarray | None) -> tuple:
 
 def time_traces_plot(time_s: np.ndarray, path: str | Path, *,
                      reference_nm: np.ndarray | None = None,
-                     torque_spring_nm: np.ndarray | None = None,
-                     torque_load_cell_nm: np.ndarray | None = None,
+                     spring_torque_nm: np.ndarray | None = None,
+                     load_cell_torque_nm: np.ndarray | None = None,
                      pressure_pa: np.ndarray | Mapping[str, np.ndarray] | None = None,
                      windows: Sequence[tuple[float, float]] | None = None,
                      title: str | None = None) -> Path:
@@ -293,8 +293,8 @@ def time_traces_plot(time_s: np.ndarray, path: str | Path, *,
     """
     t = as_signal('time_s', time_s, min_len=2)
     torques = [(label, y) for label, y in (('reference', reference_nm),
-                                           ('spring', torque_spring_nm),
-                                           ('load cell', torque_load_cell_nm)) if y is not None]
+                                           ('spring', spring_torque_nm),
+                                           ('load cell', load_cell_torque_nm)) if y is not None]
     if isinstance(pressure_pa, Mapping):
         pressures = list(pressure_pa.items())
     elif pressure_pa is not None:

@@ -56,7 +56,7 @@ def test_plots_write_files(results, tmp_path):
                          'Welch H1 (white noise)': r['welch']}, tmp_path / 'bode.png',
                         title='Closed loop'),
         plots.time_traces_plot(r['t'], tmp_path / 'traces.png', reference_nm=r['u'],
-                               torque_spring_nm=r['y_spring'], torque_load_cell_nm=r['y_cell'],
+                               spring_torque_nm=r['y_spring'], load_cell_torque_nm=r['y_cell'],
                                pressure_pa={'A': 1e5 * r['u'], 'B': -1e5 * r['u']},
                                windows=[(0.0, 1.0), (5.0, 6.0)]),
         plots.spectra_plot({'reference': r['u'], 'spring': r['y_spring']}, FS_HZ,

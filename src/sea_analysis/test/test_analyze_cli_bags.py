@@ -220,7 +220,7 @@ def test_stance_tracking_matches_the_library(bags, tmp_path, capsys):
     plan = build_plan(*SHORT['stance'][1:])
     windows = [(s.start_s, s.end_s) for s in plan.measure_segments()]
     lib = tracking_metrics(t, ref, spring, windows)
-    assert fig['measured_signal'] == 'torque_spring_nm' and fig['repetitions'] == 2
+    assert fig['measured_signal'] == 'spring_torque_nm' and fig['repetitions'] == 2
     assert fig['spring']['overall']['fit_pct'] == pytest.approx(lib.overall.fit_pct)
     assert fig['spring']['overall']['rmse_nm'] == pytest.approx(lib.overall.rmse)
     assert [r['vaf_pct'] for r in fig['spring']['repetitions']] == pytest.approx(

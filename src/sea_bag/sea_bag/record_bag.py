@@ -393,7 +393,7 @@ class RunBag:
         Parameters
         ----------
         signals
-            Names (or aliases) to read; default every signal the bag carries.  Those the
+            Record names to read; default every signal the bag carries.  Those the
             bag lacks are left out (:meth:`topic_problem` says why).
         duration_s
             Run length (default: the metadata's ``duration_s``).

@@ -56,8 +56,6 @@ class Signal:
         The topic exists only in :data:`CLOSED_LOOP` runs or on a :data:`PENDULUM`.
     also : tuple of (topic, field)
         Other places the same value is published (written, never read).
-    aliases : tuple of str
-        Older names the analysis modules still ask for.
     """
 
     name: str
@@ -69,7 +67,6 @@ class Signal:
     shift_periods: int = 0
     only_when: str | None = None
     also: tuple[tuple[str, str], ...] = ()
-    aliases: tuple[str, ...] = ()
 
     @property
     def held(self) -> bool:
@@ -100,13 +97,11 @@ SIGNALS: tuple[Signal, ...] = (
     Signal('spring_deflection_rad', '', '', 'rad',
            'spring deflection (actuator angle - output angle)'),
     Signal('spring_torque_nm', contract.TOPIC_SPRING_WRENCH, 'torque_z', 'N·m',
-           'spring torque (deflection x stiffness)', also=((_J, _joint('effort', _A)),),
-           aliases=('torque_spring_nm',)),
+           'spring torque (deflection x stiffness)', also=((_J, _joint('effort', _A)),)),
     Signal('load_cell_force_n', contract.TOPIC_LOAD_CELL_WRENCH, 'force_y', 'N',
            'load-cell force'),
     Signal('load_cell_torque_nm', contract.TOPIC_LOAD_CELL_WRENCH, 'torque_z', 'N·m',
-           'load-cell torque', also=((_J, _joint('effort', _O)),),
-           aliases=('torque_load_cell_nm',)),
+           'load-cell torque', also=((_J, _joint('effort', _O)),)),
     Signal('pressure_a_pa', contract.TOPIC_PRESSURE_A, 'pressure_pa', 'Pa',
            'pressure of line A'),
     Signal('pressure_b_pa', contract.TOPIC_PRESSURE_B, 'pressure_pa', 'Pa',
@@ -120,7 +115,7 @@ SIGNALS: tuple[Signal, ...] = (
            'motor torque command', COMMAND),
     Signal('motor_torque_nm', _J, _joint('effort', _M), 'N·m',
            'motor torque applied by the driver (after its limits)', COMMAND,
-           shift_periods=1, aliases=('motor_applied_nm',)),
+           shift_periods=1),
     Signal('setpoint_v', contract.TOPIC_RAW_COMMAND,
            _joint('position', contract.RAW_SETPOINT), 'V', 'amplifier current set point',
            COMMAND),
@@ -136,7 +131,6 @@ SIGNALS: tuple[Signal, ...] = (
 """Every signal of a run record, in record order."""
 
 BY_NAME: dict[str, Signal] = {s.name: s for s in SIGNALS}
-_ALIASES: dict[str, Signal] = {alias: s for s in SIGNALS for alias in s.aliases}
 
 MEASUREMENT_FIELDS = tuple(s.name for s in SIGNALS if s.kind == MEASUREMENT)
 """Names of the driver's measurements (``DriverCore.process_sample`` attributes)."""
@@ -153,15 +147,15 @@ publishes it every period, and the controller feeds back on it)."""
 
 
 def signal(name: str) -> Signal:
-    """The :class:`Signal` of ``name`` (or of an alias); :class:`BagError` if unknown."""
-    found = BY_NAME.get(name) or _ALIASES.get(name)
+    """The :class:`Signal` of ``name``; :class:`BagError` if unknown."""
+    found = BY_NAME.get(name)
     if found is None:
         raise BagError(f'unknown signal {name!r} (signals: {", ".join(NAMES)})')
     return found
 
 
 def canonical(names: Iterable[str]) -> list[str]:
-    """Record names of ``names`` (aliases resolved, order kept, duplicates dropped)."""
+    """Record names of ``names`` (checked, order kept, duplicates dropped)."""
     out: list[str] = []
     for name in names:
         record_name = signal(name).name

@@ -135,8 +135,9 @@ def test_schema_1_dicts_are_migrated():
 # --------------------------------------------------------------------------
 def test_one_table_of_signals():
     assert len(set(NAMES)) == len(SIGNALS) == len(MEASUREMENT_FIELDS) + len(COMMAND_FIELDS)
-    assert signal('torque_spring_nm') is signal('spring_torque_nm')
-    assert signal('motor_applied_nm').shift_periods == 1
+    assert signal('motor_torque_nm').shift_periods == 1  # applied over the period before
+    with pytest.raises(BagError, match="unknown signal 'torque_spring_nm'"):
+        signal('torque_spring_nm')  # one name per signal: the table's
     assert all(s.held for s in SIGNALS if s.name in COMMAND_FIELDS)
     topics = {t.name for t in c.TOPICS}
     assert all(s.topic in topics for s in SIGNALS if not s.derived)

@@ -35,9 +35,9 @@ EXPERIMENTS = ('multisine',)
 
 def needs(plan: dict) -> tuple[dict[str, str], list[str]]:
     """Required and optional signals of a multisine analysis."""
-    opt = ['torque_load_cell_nm', 'pressure_a_pa', 'pressure_b_pa']
+    opt = ['load_cell_torque_nm', 'pressure_a_pa', 'pressure_b_pa']
     if plan.get('control') == 'open_loop':
-        return {}, ['motor_applied_nm', 'motor_command_nm', *opt]
+        return {}, ['motor_torque_nm', 'motor_command_nm', *opt]
     return {'reference_nm': 'the input of the response'}, opt
 
 
@@ -180,9 +180,9 @@ def analyze(run: RunData, options: AnalysisOptions,
         raise PlaybackError(f'bag {run.name!r}: empty time window: only {sl.stop - sl.start} '
                             'multisine samples')
     u = u_all[sl]
-    outputs = {'spring': run.get('torque_spring_nm')[sl]}
-    if run.has('torque_load_cell_nm'):
-        outputs['load_cell'] = run.get('torque_load_cell_nm')[sl]
+    outputs = {'spring': run.get('spring_torque_nm')[sl]}
+    if run.has('load_cell_torque_nm'):
+        outputs['load_cell'] = run.get('load_cell_torque_nm')[sl]
     f_low = float(lines_hz.min())
     m, m_note = choose_lag_size(u.size, run.fs_hz, f_low, options.lag_size_m)
     run.note(m_note)

@@ -28,14 +28,14 @@ EXPERIMENTS = ('spring_calibration',)
 
 def needs(plan: dict) -> tuple[dict[str, str], list[str]]:
     """Required and optional signals of a spring-calibration analysis."""
-    return ({'torque_load_cell_nm': 'the calibrated torque',
+    return ({'load_cell_torque_nm': 'the calibrated torque',
              'actuator_angle_rad': 'the spring deflection (actuator - output angle)',
              'output_angle_rad': 'the spring deflection (actuator - output angle)'},
             ['reference_nm', 'pressure_a_pa', 'pressure_b_pa'])
 
 
 def _pairs(run: RunData, steps: list) -> tuple[list[dict], np.ndarray, np.ndarray]:
-    d, tq = run.get('spring_deflection_rad'), run.get('torque_load_cell_nm')
+    d, tq = run.get('spring_deflection_rad'), run.get('load_cell_torque_nm')
     rows, ds, ts = [], [], []
     settle = [s for s in run.segments() if s.role == 'settle']
     windows = []
@@ -53,7 +53,7 @@ def _pairs(run: RunData, steps: list) -> tuple[list[dict], np.ndarray, np.ndarra
         dm, tm = float(np.mean(d[sl])), float(np.mean(tq[sl]))
         rows.append({'segment': name, 'level_nm': level, 'window_s': [w0, w1],
                      'deflection_rad': dm, 'deflection_deg': float(np.degrees(dm)),
-                     'torque_load_cell_nm': tm,
+                     'load_cell_torque_nm': tm,
                      'torque_std_nm': float(np.std(tq[sl])),
                      'deflection_std_rad': float(np.std(d[sl]))})
         ds.append(dm)
@@ -75,7 +75,7 @@ def analyze(run: RunData, options: AnalysisOptions,
     levels = [float(s.meta['level_nm']) for s in steps]
     analysis = ExperimentAnalysis(kind='spring_calibration', input_signal='reference_nm')
     step_results: dict[str, Any] = {}
-    for key, sig in (('load_cell', 'torque_load_cell_nm'), ('spring', 'torque_spring_nm')):
+    for key, sig in (('load_cell', 'load_cell_torque_nm'), ('spring', 'spring_torque_nm')):
         try:
             step_results[key] = step_response_metrics(t, run.get(sig)[sl], step_times, levels,
                                                       initial_output=float(
@@ -150,7 +150,7 @@ def analyze(run: RunData, options: AnalysisOptions,
                  'peak beyond the settled value, % of the step, worst step')
     analysis.row('longest settling time', fmt_value(fig['settling_time_max_s'], 's'),
                  'time from the step until it stays within 2 % of the step size')
-    analysis.verdict_inputs['torque_nm'] = run.get('torque_load_cell_nm')
+    analysis.verdict_inputs['torque_nm'] = run.get('load_cell_torque_nm')
     analysis.trace_windows_s = [(steps[0].start_s, steps[-1].end_s)]
     analysis.extra['span_s'] = (steps[0].start_s, steps[-1].end_s)
     analysis.extra['pairs'] = (d, tq)

@@ -176,12 +176,12 @@ def plot_run(run: RunData, analysis: ExperimentAnalysis, out_dir: Path) -> Plots
 
     windows = analysis.trace_windows_s or [run.span_s]
     pressures = _pressures(run)
-    torques = [('spring', run.signals['torque_spring_nm'])]
-    if 'torque_load_cell_nm' in run.signals and run.plan.get('output_mode') != 'pendulum':
-        torques.append(('load cell', run.signals['torque_load_cell_nm']))
+    torques = [('spring', run.signals['spring_torque_nm'])]
+    if 'load_cell_torque_nm' in run.signals and run.plan.get('output_mode') != 'pendulum':
+        torques.append(('load cell', run.signals['load_cell_torque_nm']))
     limit = analysis.figures.get('drive_limit_nm') if kind == 'stepped_sine' else None
     drive = [(name, run.signals[key]) for name, key in (('command', 'motor_command_nm'),
-                                                       ('applied', 'motor_applied_nm'))
+                                                       ('applied', 'motor_torque_nm'))
              if key in run.signals] if kind == 'stepped_sine' else []
     if drive and limit:
         ones = np.ones_like(t)
@@ -206,8 +206,8 @@ def plot_run(run: RunData, analysis: ExperimentAnalysis, out_dir: Path) -> Plots
     else:
         time_traces_plot(t, out_dir / 'time_traces.png',
                          reference_nm=run.signals.get('reference_nm'),
-                         torque_spring_nm=run.signals['torque_spring_nm'],
-                         torque_load_cell_nm=run.signals.get('torque_load_cell_nm'),
+                         spring_torque_nm=run.signals['spring_torque_nm'],
+                         load_cell_torque_nm=run.signals.get('load_cell_torque_nm'),
                          pressure_pa=pressures, windows=windows, title=title)
     plots['time_traces'] = ('time_traces.png', (
         'Time traces (plan time): the input (reference, or U at the pump shaft in open loop) '
@@ -223,9 +223,9 @@ def plot_run(run: RunData, analysis: ExperimentAnalysis, out_dir: Path) -> Plots
         if analysis.input_signal and analysis.input_signal in run.signals:
             sig['input' if analysis.input_signal != 'external_torque_nm'
                 else 'external torque'] = run.signals[analysis.input_signal][sl]
-        sig['spring'] = run.signals['torque_spring_nm'][sl]
-        if 'torque_load_cell_nm' in run.signals and run.plan.get('output_mode') != 'pendulum':
-            sig['load cell'] = run.signals['torque_load_cell_nm'][sl]
+        sig['spring'] = run.signals['spring_torque_nm'][sl]
+        if 'load_cell_torque_nm' in run.signals and run.plan.get('output_mode') != 'pendulum':
+            sig['load cell'] = run.signals['load_cell_torque_nm'][sl]
         f_max = _spectrum_f_max(analysis, run)
         if sl.stop - sl.start >= 16:
             spectra_plot(sig, run.fs_hz, out_dir / 'spectra.png', f_max_hz=f_max,
@@ -294,7 +294,7 @@ def plot_comparison(entries: Sequence[tuple[RunData, ExperimentAnalysis]],
                     label=f'reference ({run0.label})')
         for i, (run, _) in enumerate(group):
             sel = (run.t_s >= w0) & (run.t_s <= w1)
-            ax.plot(*_decimate(run.t_s[sel], run.signals['torque_spring_nm'][sel]),
+            ax.plot(*_decimate(run.t_s[sel], run.signals['spring_torque_nm'][sel]),
                     color=f'C{i}', lw=1.0, label=f'spring torque ({run.label})')
         ax.set_xlabel('Plan time [s]')
         ax.set_ylabel('Torque [N·m]')

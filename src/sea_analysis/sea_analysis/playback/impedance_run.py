@@ -33,7 +33,7 @@ REPORT_FREQUENCIES_HZ = (1.0, 2.0, 5.0, 10.0, 20.0)
 def needs(plan: dict) -> tuple[dict[str, str], list[str]]:
     """Required and optional signals of a zero-impedance analysis."""
     return ({'output_angle_rad': 'the output motion the impedance refers to'},
-            ['external_torque_nm', 'torque_load_cell_nm', 'reference_nm', 'pressure_a_pa',
+            ['external_torque_nm', 'load_cell_torque_nm', 'reference_nm', 'pressure_a_pa',
              'pressure_b_pa'])
 
 
@@ -86,7 +86,7 @@ def analyze(run: RunData, options: AnalysisOptions,
         raise PlaybackError(f'bag {run.name!r}: empty time window: only {sl.stop - sl.start} '
                             'samples of noise')
     theta = run.get('output_angle_rad')[sl]
-    t_int = -run.get('torque_spring_nm')[sl]
+    t_int = -run.get('spring_torque_nm')[sl]
     nperseg = (None if options.welch_segment_s is None
                else max(8, min(int(round(options.welch_segment_s * run.fs_hz)), theta.size)))
     f_max = min(run.fs_hz / 2.0, 2.0 * band_high)

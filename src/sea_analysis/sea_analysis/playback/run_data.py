@@ -8,11 +8,9 @@ gaps and jitter of a realtime or real-DAQ run are handled and noted as described
 there).  The analysis keeps the span the spring-torque samples cover inside the plan
 time line (and the ``--window``).
 
-The analysis modules ask for three signals by older names, accepted as aliases of the
-record names: ``torque_spring_nm`` (``spring_torque_nm``), ``torque_load_cell_nm``
-(``load_cell_torque_nm``) and ``motor_applied_nm`` (``motor_torque_nm``, the motor
-torque the driver applied over the period, read one period earlier from
-``/sea/joint_states``).
+The analysis modules ask for signals by their record names (those of the table); the
+applied motor torque is ``motor_torque_nm``, read one period earlier from
+``/sea/joint_states``.
 """
 
 from __future__ import annotations
@@ -35,7 +33,7 @@ from .errors import PlaybackError, one_line
 
 Progress = Callable[[str], None]
 
-MASTER_SIGNAL = 'torque_spring_nm'
+MASTER_SIGNAL = 'spring_torque_nm'
 """Always read: the spring torque says which periods the bag covers."""
 
 
@@ -71,7 +69,7 @@ class RunData:
     fs_hz
         Sample rate, Hz.
     signals
-        Signal name (as asked for: a :mod:`sea_bag.signals` name or alias) -> array
+        Signal name (a :mod:`sea_bag.signals` record name) -> array
         on ``t_s``.
     sources
         Signal name -> where it came from (topic, 'derived', 'plan').

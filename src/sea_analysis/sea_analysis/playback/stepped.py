@@ -49,11 +49,11 @@ _SUMMARY_KEYS = ('low_frequency_gain_db', 'bandwidth_low_ref_hz', 'bandwidth_uni
 def needs(plan: dict) -> tuple[dict[str, str], list[str]]:
     """Required and optional signals of a stepped-sine analysis of ``plan``."""
     if plan.get('control') == 'open_loop':
-        return {}, ['motor_applied_nm', 'motor_command_nm', 'torque_load_cell_nm', *PRESSURES]
+        return {}, ['motor_torque_nm', 'motor_command_nm', 'load_cell_torque_nm', *PRESSURES]
     # Closed loop: the applied torque against the driver's limit tells saturation; the
     # command (one more topic to read, ~1 s per 10 min of bag) adds nothing then.
     return ({'reference_nm': 'the input of the closed-loop response'},
-            ['torque_load_cell_nm', 'motor_applied_nm', *PRESSURES])
+            ['load_cell_torque_nm', 'motor_torque_nm', *PRESSURES])
 
 
 def drive_limit_nm(metadata: dict) -> float | None:
@@ -72,7 +72,7 @@ def drive_limit_nm(metadata: dict) -> float | None:
 def drive_at_limit(run: RunData) -> np.ndarray | None:
     """Samples where the drive was at its torque limit (module docstring), None if unknown."""
     limit = drive_limit_nm(run.metadata)
-    applied = run.signals.get('motor_applied_nm')
+    applied = run.signals.get('motor_torque_nm')
     command = run.signals.get('motor_command_nm')
     mask = at_drive_limit(applied, command, limit)
     if mask is None:
@@ -109,9 +109,9 @@ def open_loop_input(run: RunData) -> tuple[np.ndarray, str, np.ndarray | None]:
     else:
         commanded = run.plan_object().pump_torque_nm(run.t_s)
         cmd_source = "the plan's U (eq. 6.8)"
-    if run.has('motor_applied_nm'):
-        u = run.get('motor_applied_nm') * n_gear
-        source = (f'motor torque applied by the driver ({run.sources["motor_applied_nm"]}) '
+    if run.has('motor_torque_nm'):
+        u = run.get('motor_torque_nm') * n_gear
+        source = (f'motor torque applied by the driver ({run.sources["motor_torque_nm"]}) '
                   f'x gear ratio N = {n_gear:g}')
     else:
         u, source = commanded, cmd_source
@@ -163,8 +163,8 @@ def analyze(run: RunData, options: AnalysisOptions,
     else:
         u, u_source = run.get('reference_nm'), run.sources['reference_nm']
         u_name = 'reference_nm'
-    y = run.get('torque_spring_nm')
-    y2 = run.signals.get('torque_load_cell_nm')
+    y = run.get('spring_torque_nm')
+    y2 = run.signals.get('load_cell_torque_nm')
     segs = _line_segments(run)
     t = run.t_s
     at_limit = drive_at_limit(run)

@@ -24,7 +24,7 @@ EXPERIMENTS = ('stance_torque_tracking', 'swing_torque_tracking')
 def needs(plan: dict) -> tuple[dict[str, str], list[str]]:
     """Required and optional signals of a tracking analysis."""
     required = {'reference_nm': 'the torque profile to track'}
-    optional = ['torque_load_cell_nm', 'pressure_a_pa', 'pressure_b_pa']
+    optional = ['load_cell_torque_nm', 'pressure_a_pa', 'pressure_b_pa']
     if plan.get('output_mode') == 'pendulum':
         required['output_angle_rad'] = "the pendulum's angle range"
     else:
@@ -52,15 +52,15 @@ def analyze(run: RunData, options: AnalysisOptions,
                             f'repetition has data in [{lo:.3f}, {hi:.3f}] s')
     windows = [(s.start_s, s.end_s) for s in segs]
     feedback = str((run.plan.get('controller') or {}).get('feedback') or 'spring')
-    primary = 'torque_load_cell_nm' if feedback == 'load_cell' else 'torque_spring_nm'
+    primary = 'load_cell_torque_nm' if feedback == 'load_cell' else 'spring_torque_nm'
     pendulum = run.plan.get('output_mode') == 'pendulum'
-    others = [s for s in ('torque_spring_nm', 'torque_load_cell_nm')
+    others = [s for s in ('spring_torque_nm', 'load_cell_torque_nm')
               if s != primary and run.has(s) and not pendulum]
     ref = run.get('reference_nm')
     analysis = ExperimentAnalysis(kind='tracking', input_signal='reference_nm')
     reports: dict[str, TrackingReport] = {}
     for sig in [primary, *others]:
-        key = 'load_cell' if sig == 'torque_load_cell_nm' else 'spring'
+        key = 'load_cell' if sig == 'load_cell_torque_nm' else 'spring'
         try:
             reports[key] = tracking_metrics(run.t_s, ref, run.get(sig), windows, unit='N·m')
         except ValueError as exc:
@@ -70,7 +70,7 @@ def analyze(run: RunData, options: AnalysisOptions,
         analysis.results[f'tracking_{key}'] = reports[key]
         analysis.sections[f'Tracking: {key.replace("_", "-")} torque{fed} vs reference'] = \
             reports[key]
-    pkey = 'load_cell' if primary == 'torque_load_cell_nm' else 'spring'
+    pkey = 'load_cell' if primary == 'load_cell_torque_nm' else 'spring'
     main = reports[pkey]
     fig: dict[str, Any] = {'measured_signal': primary, 'feedback': feedback,
                            'repetitions': len(segs),

@@ -103,9 +103,9 @@ def bag_verdicts(run: RunData, analysis: ExperimentAnalysis,
     source = run.label
     bench = bench_of(run)
     # The output torque: the load cell on the fixed end; on the pendulum it carries nothing.
-    use_cell = ('torque_load_cell_nm' in run.signals
+    use_cell = ('load_cell_torque_nm' in run.signals
                 and run.plan.get('output_mode') != 'pendulum')
-    torque = run.signals['torque_load_cell_nm' if use_cell else 'torque_spring_nm']
+    torque = run.signals['load_cell_torque_nm' if use_cell else 'spring_torque_nm']
     sensor = 'load cell' if use_cell else 'spring'
     # what the run asked for: the reference's peaks (closed loop); an open-loop run
     # drives the motor, and asks for no output torque
