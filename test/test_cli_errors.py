@@ -105,3 +105,80 @@ def test_bench_run_refuses_bad_options(args, words, tmp_path):
                 tmp_path)
     _refused(proc, *words)
     assert _entries(tmp_path) == set()
+
+
+def _broken_yaml(path):
+    path.write_text('spring:\n  stiffness_nm_per_rad: [1,\n\tb: 2\n')  # a tab at line 3
+    return path
+
+
+def test_run_commands_refuse_a_broken_profile_yaml(tmp_path):
+    profile = _broken_yaml(tmp_path / 'broken.yaml')
+    before = _entries(tmp_path)
+    for package, executable, args in (
+            ('sea_experiments', 'run_experiment', ['spring_calibration']),
+            ('sea_bench', 'bench_run', ['--log-dir', str(tmp_path / 'log')]),
+            ('sea_bench', 'thesis_figures', [])):
+        proc = _run(package, executable, [*args, '--profile', str(profile),
+                                          '--bag-dir', str(tmp_path / 'bags')]
+                    if executable != 'thesis_figures' else ['--profile', str(profile)],
+                    tmp_path)
+        _refused(proc, 'broken.yaml', 'YAML syntax error at line 3')
+        assert _entries(tmp_path) == before, executable
+
+
+def test_plant_node_refuses_a_broken_profile_yaml(tmp_path):
+    profile = _broken_yaml(tmp_path / 'broken.yaml')
+    proc = _run('sea_plant_sim', 'plant_sim', ['--ros-args', '-p', f'profile:={profile}'],
+                tmp_path)
+    _refused(proc, 'broken.yaml', 'YAML syntax error at line 3')
+
+
+def test_thesis_figures_refuses_an_unknown_profile(tmp_path):
+    proc = _run('sea_bench', 'thesis_figures', ['--profile', 'no_such_profile'], tmp_path)
+    _refused(proc, 'no_such_profile')
+    assert _entries(tmp_path) == set()
+
+
+@pytest.mark.parametrize('make, args, words', [
+    (None, ['nowhere'], ['nowhere', 'does not exist']),
+    ('broken_metadata', ['bag'], ['metadata.yaml']),
+    (None, ['nowhere', '--window', '5:1'], ['--window', 'END must be after START']),
+    (None, ['nowhere', '--experiment', 'no_such_experiment'], ['no_such_experiment']),
+])
+def test_analyze_refuses_bad_input(make, args, words, tmp_path):
+    if make == 'broken_metadata':
+        (tmp_path / 'bag').mkdir()
+        _broken_yaml(tmp_path / 'bag' / 'metadata.yaml')
+    before = _entries(tmp_path)
+    proc = _run('sea_analysis', 'analyze', args, tmp_path)
+    _refused(proc, *words)
+    assert _entries(tmp_path) == before
+
+
+@pytest.mark.parametrize('make, args, words', [
+    (None, ['nowhere'], ['nowhere', 'no such bag directory']),
+    ('broken_metadata', ['bag'], ['metadata.yaml']),
+    ('broken_metadata', ['bag', '--model', 'no_such_profile'], ['no_such_profile']),
+    (None, ['nowhere', '--jobs', '0'], ['--jobs', 'must be >= 1']),
+    (None, ['nowhere', '--band', '-5'], ['--band', 'must be > 0']),
+])
+def test_diagnose_refuses_bad_input(make, args, words, tmp_path):
+    if make == 'broken_metadata':
+        (tmp_path / 'bag').mkdir()
+        _broken_yaml(tmp_path / 'bag' / 'metadata.yaml')
+    before = _entries(tmp_path)
+    proc = _run('sea_diagnosis', 'diagnose', [*args, '--out', str(tmp_path / 'out')], tmp_path)
+    _refused(proc, *words)
+    assert _entries(tmp_path) == before
+
+
+@pytest.mark.parametrize('args, words', [
+    (['--cases', 'no_such_case'], ['no_such_case']),
+    (['--jobs', '0'], ['--jobs', 'must be >= 1']),
+])
+def test_diagnose_validation_refuses_bad_input(args, words, tmp_path):
+    proc = _run('sea_diagnosis', 'diagnose_validation',
+                [*args, '--out', str(tmp_path / 'out')], tmp_path)
+    _refused(proc, *words)
+    assert _entries(tmp_path) == set()

@@ -304,7 +304,13 @@ def _read_yaml(path: Path) -> dict[str, Any]:
         text = path.read_text(encoding='utf-8')
     except OSError as exc:
         raise ParameterError('profile', f'cannot read {path}: {exc}') from None
-    data = yaml.load(text, Loader=_Loader)  # noqa: S506 (a SafeLoader subclass)
+    try:
+        data = yaml.load(text, Loader=_Loader)  # noqa: S506 (a SafeLoader subclass)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, 'problem_mark', None)
+        where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
+        raise ParameterError('profile', f'{path}: YAML syntax error{where}: '
+                             f"{getattr(exc, 'problem', None) or exc}") from None
     if data is None:
         return {}
     if not isinstance(data, Mapping):

@@ -2,10 +2,10 @@
 
 Examples
 --------
-``ros2 run sea_analysis analyze bags/20250314T093015.123Z_large_force_bandwidth_00``
-``ros2 run sea_analysis analyze SIM_BAG BENCH_BAG --label sim --label bench --out cmp``
-``ros2 run sea_analysis analyze BAG --lag-size 2000 --window 10:60``
-``ros2 run sea_analysis analyze --table table_6_6.csv --zero-first``
+  ``ros2 run sea_analysis analyze bags/20250314T093015.123Z_large_force_bandwidth_00``
+  ``ros2 run sea_analysis analyze SIM_BAG BENCH_BAG --label sim --label bench --out cmp``
+  ``ros2 run sea_analysis analyze BAG --lag-size 2000 --window 10:60``
+  ``ros2 run sea_analysis analyze --table table_6_6.csv --zero-first``
 
 Reads the experiment metadata of each bag and applies the matching analysis
 (``--experiment`` overrides).  Writes ``report.md``, ``analysis.json`` and PNG
@@ -20,10 +20,10 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import textwrap
 import time
 import warnings
 from pathlib import Path
-from typing import NoReturn
 
 import numpy as np
 
@@ -44,15 +44,10 @@ from sea_analysis.playback.output_dir import AtomicOutputDir
 from sea_analysis.playback.table import analyze_table, read_table, write_table_report
 from sea_analysis.requirements import NO_RECORD
 from sea_analysis.spring_fit import THESIS_BUCKET_LEVER_M
-from sea_msgs_py.cli import CliError, fail, parse_assignments
+from sea_msgs_py.cli import ArgumentParser, CliError, fail, parse_assignments
 
 LONG_BAG_BYTES = 100_000_000
 """Bags at least this large (about a minute of a full 1 kHz bag) get progress lines."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:  # one line, like every other error
-        self.exit(2, f'error: {one_line(message)} (see {self.prog} --help)\n')
 
 
 def _lag_size(text: str) -> int | str:
@@ -83,9 +78,11 @@ def _window(text: str) -> tuple[float, float]:
 
 def build_parser() -> argparse.ArgumentParser:
     """The command-line interface."""
-    p = _Parser(prog='analyze', description=__doc__.split('\n\n')[0],
-                epilog='Experiments: ' + ', '.join(known_experiments()),
-                formatter_class=argparse.RawDescriptionHelpFormatter)
+    doc = __doc__.split('\n\n', 1)
+    p = ArgumentParser(prog='analyze', description=doc[0],
+                       epilog=doc[1] + '\n\nexperiments:\n' + textwrap.fill(
+                           ', '.join(known_experiments()), 88, initial_indent='  ',
+                           subsequent_indent='  '))
     p.add_argument('bags', nargs='*', metavar='BAG', help='bag directories')
     p.add_argument('--out', metavar='DIR',
                    help='output directory (default <bag>_analysis next to the bag)')

@@ -1,23 +1,27 @@
 """The thesis's experiments run offline, their figures beside the thesis's numbers.
 
-``ros2 run sea_bench thesis_figures [--profile P ...] [--quick]`` (or
-``python -m sea_bench.cli.thesis_figures``); the figures are defined in
-:mod:`sea_bench.thesis_figures`.
+  ``ros2 run sea_bench thesis_figures [--profile P ...] [--quick]``
+  ``python -m sea_bench.cli.thesis_figures`` (without ros2cli)
+
+The figures are defined in :mod:`sea_bench.thesis_figures`.
 """
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 
 from sea_bench.thesis_figures import PROFILES, FigureSession, figure_table
+from sea_experiments.cli import catalogue
+from sea_msgs_py.cli import ArgumentParser, fail
+from sea_plant_sim.params import load_profile
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``ros2 run sea_bench thesis_figures``."""
-    parser = argparse.ArgumentParser(prog='thesis_figures',
-                                     description=__doc__.split('\n\n')[0])
+    doc = __doc__.split('\n\n', 1)
+    parser = ArgumentParser(prog='thesis_figures', description=doc[0],
+                            epilog=doc[1] + '\n' + catalogue())
     parser.add_argument('--profile', action='append', help='plant profile (repeatable; '
                         f'default {", ".join(PROFILES)})')
     parser.add_argument('--quick', action='store_true',
@@ -25,6 +29,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--quiet', action='store_true', help='no progress lines on stderr')
     args = parser.parse_args(argv)
     profiles = tuple(args.profile or PROFILES)
+    try:  # refused before any run
+        for profile in profiles:
+            load_profile(profile)
+    except ValueError as exc:
+        return fail(str(exc))
 
     def progress(text: str) -> None:
         if not args.quiet:
@@ -35,8 +44,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         table, _ = figure_table(session, profiles)
     except ValueError as exc:
-        print(f'thesis_figures: {exc}', file=sys.stderr)
-        return 2
+        return fail(str(exc))
     print(table)
     print()
     print('Runs (`run_experiment` arguments; driver overrides only through `run_plan`):')

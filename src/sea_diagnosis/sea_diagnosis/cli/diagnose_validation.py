@@ -1,13 +1,14 @@
 """``diagnose_validation``: diagnose bench runs with withheld effects and score the answers.
 
-``ros2 run sea_diagnosis diagnose_validation --out DIR --jobs 2`` (or
-``python -m sea_diagnosis.cli.diagnose_validation``); the harness itself is
+  ``ros2 run sea_diagnosis diagnose_validation --out DIR --jobs 2``
+  ``python -m sea_diagnosis.cli.diagnose_validation`` (without ros2cli)
+
+The harness itself is
 :mod:`sea_diagnosis.validation`, the method and figures ``docs/diagnosis-validation.md``.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
@@ -22,18 +23,20 @@ from sea_diagnosis.validation import (
     run_case,
     thesis_case,
 )
+from sea_msgs_py.cli import ArgumentParser, fail, positive_int
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog='diagnose_validation',
-        description='Diagnose bench runs with withheld effects and score the answers.')
+    doc = __doc__.split('\n\n', 1)
+    parser = ArgumentParser(prog='diagnose_validation', description=doc[0], epilog=doc[1])
     parser.add_argument('--out', default='diagnosis_validation',
                         help='output directory (results.json, results.md, bags/)')
-    parser.add_argument('--seed', type=int, default=2024, help='seed of the draws')
+    parser.add_argument('--seed', type=int, default=2024,
+                        help='seed of the draws (default 2024)')
     parser.add_argument('--cases', nargs='*', default=None,
                         help='only these case names (default: all)')
-    parser.add_argument('--jobs', type=int, default=2, help='worker processes')
+    parser.add_argument('--jobs', type=positive_int, default=2,
+                        help='worker processes (default 2)')
     parser.add_argument('--no-bags', action='store_true',
                         help='keep the runs in memory (skip writing and reading bags)')
     parser.add_argument('--quiet', action='store_true', help='no progress lines')
@@ -42,6 +45,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                              'thesis_sim (reports in OUT/thesis)')
     args = parser.parse_args(argv)
     out = Path(args.out)
+    cases = draw_cases(args.seed)
+    if args.cases:  # refused before anything is written
+        known = {c.name for c in cases}
+        unknown = [c for c in args.cases if c not in known]
+        if unknown:
+            return fail(f'unknown case {unknown[0]!r} (known: {", ".join(sorted(known))})')
+        cases = [c for c in cases if c.name in args.cases]
     out.mkdir(parents=True, exist_ok=True)
     if args.thesis:
         res = thesis_case(out / 'thesis', jobs=args.jobs, progress=not args.quiet)
@@ -55,15 +65,6 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(f'  {s["step"]}. {s["name"]} {s["estimate_text"]}; held-out excess after '
                       f'{after:.3f}, final model without it {without:.3f}')
         return 0
-    cases = draw_cases(args.seed)
-    if args.cases:
-        known = {c.name for c in cases}
-        unknown = [c for c in args.cases if c not in known]
-        if unknown:
-            print(f'error: unknown case {unknown[0]!r} (known: {", ".join(sorted(known))})',
-                  file=sys.stderr)
-            return 2
-        cases = [c for c in cases if c.name in args.cases]
     bag_root = None if args.no_bags else out / 'bags'
     results = []
     t0 = time.perf_counter()
