@@ -31,6 +31,7 @@ changed under a running bench.
 
 from __future__ import annotations
 
+import json
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -38,13 +39,24 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import FluidPressure, JointState
+from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from sea_hw_driver.core import DRIVER_SCHEMA, Actuation, DriverCore, DriverState, Measurement
+from sea_hw_driver.core import (
+    DRIVER_SCHEMA,
+    Actuation,
+    DriverCore,
+    DriverState,
+    Measurement,
+    read_raw_sample,
+)
+from sea_hw_driver.owner import CommandClaim
+from sea_hw_driver.timing import RealtimeDriver, Send
 from sea_msgs_py import contract, messages
 from sea_msgs_py.node import (
     CONTROL_QOS,
     DIAGNOSTICS_QOS,
+    EVENTS_QOS,
     DescriptionPublisher,
     read_validated_parameters,
     run_node,
@@ -62,6 +74,13 @@ NODE_SCHEMA = ParamSchema([
               lower=0.0, exclusive_lower=True),
     ParamSpec('sensor_timeout_s', 2.0, 'wall time without any raw sample before the '
               'sensors count as stale (fault)', unit='s', lower=0.0, exclusive_lower=True),
+    ParamSpec('command_owner', 'torque_controller', 'node that owns /sea/motor/command '
+              "(name, or /namespace/name): only its commands are applied while it is "
+              'enabled; no command is stamped ahead of the newest sample'),
+    ParamSpec('open_loop_owner', 'sequencer', 'node that may command the motor (and stamp '
+              'ahead) in a declared open-loop run: while the owner is disabled or absent'),
+    ParamSpec('graph_check_s', 0.1, 'wall-time period of the check for second writers on '
+              '/sea/motor/command', unit='s', lower=0.0, exclusive_lower=True),
 ], read_only=True)
 
 
@@ -80,6 +99,13 @@ class HardwareDriverNode(Node):
         self._early = StampedBuffer()  # commands that came before their sample
         self._last_sample_wall = time.monotonic()
         self.missed_total = 0
+        # realtime on the wall clock unless the bench is simulated in lockstep (sim time)
+        self.realtime = not self.get_parameter('use_sim_time').value
+        self.rt = RealtimeDriver(self.core)
+        self.claim = CommandClaim(values['command_owner'], values['open_loop_owner'])
+        self._latest_sample_ns: int | None = None
+        self.malformed_total = 0
+        self._unknown_logged: set[str] = set()
 
         pub = self.create_publisher
         self._raw_pub = pub(JointState, contract.TOPIC_RAW_COMMAND, CONTROL_QOS)
@@ -95,16 +121,48 @@ class HardwareDriverNode(Node):
                                  CONTROL_QOS)
         self.create_subscription(JointState, contract.TOPIC_MOTOR_COMMAND, self._on_command,
                                  CONTROL_QOS)
+        self.create_subscription(String, contract.TOPIC_CONTROLLER_DESCRIPTION,
+                                 self._on_controller_description, EVENTS_QOS)
         self.create_service(Trigger, contract.SERVICE_DRIVER_RESET, self._on_reset)
         DescriptionPublisher(self, contract.TOPIC_DRIVER_DESCRIPTION).publish(values)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.005, self._check_deadlines, clock=wall)
         self.create_timer(1.0, self._publish_diagnostics, clock=wall)
+        self.create_timer(values['graph_check_s'], self._check_writers, clock=wall)
 
     # ------------------------------------------------------------ raw side
     def _on_raw(self, msg: JointState) -> None:
         stamp = messages.stamp_ns(msg.header.stamp)
-        self._last_sample_wall = time.monotonic()
+        now = time.monotonic()
+        self._last_sample_wall = now
+        if self._latest_sample_ns is None or stamp > self._latest_sample_ns:
+            self._latest_sample_ns = stamp
+        if self.realtime:
+            self._on_raw_realtime(msg, stamp, now)
+        else:
+            self._on_raw_lockstep(msg, stamp)
+        self._report_faults()
+
+    def _parse_sample(self, msg: JointState) -> tuple[list[float], str | None]:
+        """The sample's values by channel name; a malformed one is logged (throttled)."""
+        raw, problem, unknown = read_raw_sample(msg.name, msg.position)
+        new_unknown = set(unknown) - self._unknown_logged
+        if new_unknown:  # once per name: a DAQ bridge that sends more than the contract
+            self._unknown_logged |= new_unknown
+            self.get_logger().warn('raw sample has channels the driver does not know, '
+                                   'ignored: ' + ', '.join(sorted(new_unknown)))
+        if problem is not None:
+            self.malformed_total += 1
+            self.get_logger().error(f'{problem} ({self.malformed_total} malformed so far)',
+                                    throttle_duration_sec=1.0)
+        return raw, problem
+
+    def _read_sample(self, msg: JointState, stamp: int) -> None:
+        raw, problem = self._parse_sample(msg)
+        self._publish_measurement(stamp, self.core.process_sample(raw, stamp * 1e-9, problem))
+
+    def _on_raw_lockstep(self, msg: JointState, stamp: int) -> None:
+        """Lockstep: every sample gets exactly one answer with its stamp; the bench waits."""
         if self._answered is not None and stamp == self._answered[0]:
             self._send(stamp, self._answered[1])  # a re-sent sample: same answer
             return
@@ -113,13 +171,7 @@ class HardwareDriverNode(Node):
         if self._pending_ns is not None:  # the previous sample was never answered
             self.missed_total += 1
             self._send(self._pending_ns, self.core.missed_period())
-        try:
-            raw = messages.read_raw(msg, contract.RAW_SENSOR_CHANNELS)
-        except ValueError as exc:
-            raw = [float('nan')] * len(contract.RAW_SENSOR_CHANNELS)
-            self.get_logger().error(str(exc))
-        m = self.core.process_sample(raw, stamp * 1e-9)
-        self._publish_measurement(stamp, m)
+        self._read_sample(msg, stamp)
         if self._early.has(stamp):  # commanded ahead (open loop): apply, or observe
             self._send(stamp, self.core.command(self._early.at(stamp)))
         elif self.core.state is DriverState.FAULTED:
@@ -127,15 +179,35 @@ class HardwareDriverNode(Node):
         else:
             self._pending_ns = stamp
             self._pending_since = time.monotonic()
-        self._report_faults()
+
+    def _on_raw_realtime(self, msg: JointState, stamp: int, now: float) -> None:
+        """Realtime: the bench samples on its own clock and holds the last set point."""
+        raw, problem = self._parse_sample(msg)
+        send = self.rt.on_sample(raw, stamp, now, problem)
+        if self.core.last is not None:
+            self._publish_measurement(stamp, self.core.last)
+        self._send_answer(send)
 
     def _on_command(self, msg: JointState) -> None:
         try:
             torque = messages.read_motor_command(msg)
         except ValueError as exc:
-            self.get_logger().error(f'bad motor command: {exc}')
+            self.get_logger().error(f'bad motor command: {exc}', throttle_duration_sec=1.0)
             return
         stamp = messages.stamp_ns(msg.header.stamp)
+        ahead = self._latest_sample_ns is None or stamp > self._latest_sample_ns
+        if not self.claim.accepts(ahead):
+            self.get_logger().warn(f'motor command refused: {self.claim.last_refusal} '
+                                   f'({self.claim.refused_total} refused so far)',
+                                   throttle_duration_sec=1.0)
+            return
+        if self.realtime:
+            self._on_command_realtime(stamp, torque)
+        else:
+            self._on_command_lockstep(stamp, torque)
+        self._report_faults()
+
+    def _on_command_lockstep(self, stamp: int, torque: float) -> None:
         pending = self._pending_ns
         if pending is not None and stamp <= pending:  # the answer to the waiting sample
             self._send(pending, self.core.command(torque))
@@ -148,11 +220,19 @@ class HardwareDriverNode(Node):
             self._early.push(stamp, torque)
             if pending is not None and self._early.has(pending):
                 self._send(pending, self.core.command(self._early.at(pending)))
-        self._report_faults()
 
-    def _send(self, stamp: int, actuation: Actuation) -> None:
-        self._raw_pub.publish(messages.make_raw_command(stamp, actuation.setpoint_v,
-                                                        actuation.enable))
+    def _on_command_realtime(self, stamp: int, torque: float) -> None:
+        self._send_answer(self.rt.on_command(stamp, torque, time.monotonic()))
+
+    def _send_answer(self, send: Send | None) -> None:
+        if send is not None:
+            self._send(send.stamp_ns, send.actuation, send.delay_periods)
+
+    def _send(self, stamp: int, actuation: Actuation, delay_periods: int = 0) -> None:
+        self._raw_pub.publish(messages.make_joint_state(
+            stamp, contract.RAW_COMMAND_RECORD_CHANNELS,
+            position=[actuation.setpoint_v, 1.0 if actuation.enable else 0.0,
+                      float(delay_periods)]))
         self._answered = (stamp, actuation)
         if stamp == self._pending_ns:
             self._pending_ns = None
@@ -165,6 +245,9 @@ class HardwareDriverNode(Node):
 
     def _check_deadlines(self) -> None:
         now = time.monotonic()
+        if self.realtime:
+            self._send_answer(self.rt.on_timer(now))  # the wall-time watchdog cuts at once
+            self._report_faults()
         if (self._pending_ns is not None
                 and now - self._pending_since > self._answer_timeout_s):
             self.missed_total += 1
@@ -176,6 +259,28 @@ class HardwareDriverNode(Node):
         if self.core.last is not None and age_s > self._sensor_timeout_s:
             self.core.sensors_stale(age_s)  # re-stated while it lasts: a reset stays refused
             self._report_faults()
+
+    # ----------------------------------------------------------- the claim
+    def _on_controller_description(self, msg: String) -> None:
+        try:
+            enabled = json.loads(msg.data).get('enabled')
+        except (ValueError, AttributeError):
+            return
+        if isinstance(enabled, bool):
+            self.claim.owner_described(enabled)
+
+    def _check_writers(self) -> None:
+        """Second writers on the command topic: logged once each, a fault while present."""
+        writers = [(e.node_name, e.node_namespace) for e in
+                   self.get_publishers_info_by_topic(contract.TOPIC_MOTOR_COMMAND)]
+        for name in self.claim.update_graph(writers, time.monotonic()):
+            self.get_logger().error(f'second writer on {contract.TOPIC_MOTOR_COMMAND}: '
+                                    f'node {name} is not the command owner '
+                                    f'({self.claim.command_owner}) nor the open-loop owner '
+                                    f'({self.claim.open_loop_owner}); its commands and all '
+                                    'others are refused while it publishes')
+        self.core.owner_condition(self.claim.second_writer())
+        self._report_faults()
 
     # -------------------------------------------------------- contract side
     def _publish_measurement(self, stamp: int, m: Measurement) -> None:
@@ -223,8 +328,26 @@ class HardwareDriverNode(Node):
                   'faults_total': core.faults_total,
                   'commands_observed_faulted': core.commands_observed_faulted,
                   'saturated_total': core.saturated_total,
+                  'malformed_samples_total': self.malformed_total,
+                  'unknown_raw_channels': ', '.join(sorted(self._unknown_logged)),
+                  'timing': 'realtime' if self.realtime else 'lockstep',
+                  'command_owner': self.claim.command_owner,
+                  'command_mode': self.claim.mode,
+                  'second_writers': ', '.join(self.claim.foreign),
+                  'second_writers_seen': ', '.join(sorted(self.claim.seen_foreign)),
+                  'commands_refused_total': self.claim.refused_total,
+                  'commands_refused_ahead': self.claim.refused_ahead,
+                  'commands_refused_second_writer': self.claim.refused_second_writer,
+                  'last_refusal': self.claim.last_refusal,
                   'setpoint_v': core.last_actuation.setpoint_v,
                   'enable': core.last_actuation.enable}
+        if self.realtime:
+            a = self.rt.answers
+            values.update(answered_in_time=a.in_time, answered_late=a.late,
+                          answers_missed=a.missed, answers_stale=a.stale,
+                          max_answer_delay_periods=a.max_delay_periods,
+                          answered_in_time_share=a.answered_share(),
+                          command_age_ms=core.command_age_s * 1e3)
         if m is not None:
             values.update(spring_torque_nm=m.spring_torque_nm,
                           load_cell_torque_nm=m.load_cell_torque_nm,
