@@ -43,6 +43,7 @@ from sea_bag.errors import BagError
 from sea_bag.recorded_topics import LATCHED
 from sea_bag.recorder_process import RecorderProcess
 from sea_bag.run_metadata import EVENT_PROGRESS, EVENT_RUN_END, STATUS_COMPLETED
+from sea_bag.writer import STORAGES
 from sea_experiments.experiments import EXPERIMENTS, build_plan
 from sea_experiments.graph import ExecutableNotFoundError, find_executable
 from sea_experiments.player import PlanInputs
@@ -55,7 +56,8 @@ _POSITIVE = dict(lower=0.0, exclusive_lower=True)
 NODE_SCHEMA = ParamSchema([
     ParamSpec('experiment', '', 'name of the experiment to run'),
     ParamSpec('bag_dir', 'bags', 'directory for the run bags'),
-    ParamSpec('storage', 'mcap', 'bag storage: mcap or sqlite3', choices=('mcap', 'sqlite3')),
+    ParamSpec('storage', 'mcap', 'bag storage: ' + ', '.join(STORAGES) + ' (mcap: zstd chunks)',
+              choices=tuple(STORAGES)),
     ParamSpec('record', True, 'record the run into a bag'),
     ParamSpec('controller_node', 'torque_controller', 'name of the torque controller node'),
     ParamSpec('bench_timeout_s', 30.0, 'wall time to wait for the bench, s', **_POSITIVE),

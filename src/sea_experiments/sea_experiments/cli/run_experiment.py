@@ -19,6 +19,7 @@ import sys
 import time
 
 from sea_bag.run_metadata import STATUS_COMPLETED
+from sea_bag.writer import STORAGES
 from sea_experiments import bench
 from sea_experiments.cli import catalogue
 from sea_experiments.experiments import EXPERIMENTS, build_plan
@@ -46,8 +47,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help='driver parameter override, e.g. spring_torque_limit_nm=500 '
                         '(the unprotected physics)')
     parser.add_argument('--bag-dir', default='bags', help='directory for the bags')
-    parser.add_argument('--storage', default='mcap', choices=('mcap', 'sqlite3'),
-                        help='bag storage (default mcap)')
+    parser.add_argument('--storage', default='mcap', choices=tuple(STORAGES),
+                        help='bag storage (default mcap: zstd-compressed chunks)')
     parser.add_argument('--duration', type=positive_float, default=None, metavar='S',
                         help='stop after this many seconds of the run (default: whole plan)')
     parser.add_argument('--rate', type=positive_float, metavar='HZ',
