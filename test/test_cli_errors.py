@@ -176,6 +176,8 @@ def test_diagnose_refuses_bad_input(make, args, words, tmp_path):
 @pytest.mark.parametrize('args, words', [
     (['--cases', 'no_such_case'], ['no_such_case']),
     (['--jobs', '0'], ['--jobs', 'must be >= 1']),
+    (['--bench', 'other', '--calibrated', 'nowhere.yaml'], ['nowhere.yaml']),
+    (['--bench', 'other', '--quick', '--cases', 'no_such_case'], ['no_such_case']),
 ])
 def test_diagnose_validation_refuses_bad_input(args, words, tmp_path):
     proc = _run('sea_diagnosis', 'diagnose_validation',
