@@ -43,19 +43,21 @@ from sea_bag.errors import BagError
 from sea_bag.recorded_topics import LATCHED
 from sea_bag.recorder_process import RecorderProcess
 from sea_bag.run_metadata import EVENT_PROGRESS, EVENT_RUN_END, STATUS_COMPLETED
+from sea_bag.writer import STORAGES
 from sea_experiments.experiments import EXPERIMENTS, build_plan
 from sea_experiments.graph import ExecutableNotFoundError, find_executable
 from sea_experiments.player import PlanInputs
 from sea_experiments.sequencer import Action, BenchView, Sequencer, Step, Timeouts
 from sea_msgs_py import contract, messages
-from sea_msgs_py.node import CONTROL_QOS, EVENTS_QOS, builtin
+from sea_msgs_py.node import CONTROL_QOS, EVENTS_QOS, builtin, init_rclpy
 from sea_msgs_py.params import ParamSchema, ParamSpec
 
 _POSITIVE = dict(lower=0.0, exclusive_lower=True)
 NODE_SCHEMA = ParamSchema([
     ParamSpec('experiment', '', 'name of the experiment to run'),
     ParamSpec('bag_dir', 'bags', 'directory for the run bags'),
-    ParamSpec('storage', 'mcap', 'bag storage: mcap or sqlite3', choices=('mcap', 'sqlite3')),
+    ParamSpec('storage', 'mcap', 'bag storage: ' + ', '.join(STORAGES) + ' (mcap: zstd chunks)',
+              choices=tuple(STORAGES)),
     ParamSpec('record', True, 'record the run into a bag'),
     ParamSpec('controller_node', 'torque_controller', 'name of the torque controller node'),
     ParamSpec('bench_timeout_s', 30.0, 'wall time to wait for the bench, s', **_POSITIVE),
@@ -243,7 +245,11 @@ def main(args: list[str] | None = None) -> int:
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:  # a missing or broken --params-file: one line, exit 2
+        init_rclpy(args, signal_handler_options=SignalHandlerOptions.NO)
+    except ValueError as exc:
+        print(f'error: {exc}', file=sys.stderr, flush=True)
+        return 2
     node = None
     interrupted = []
     signal.signal(signal.SIGINT, lambda *_: interrupted.append('SIGINT (Ctrl-C)'))
