@@ -68,7 +68,7 @@ _END_KEYS = ('end_status', 'end_reason', 'end_time_ns', 'message_counts')
 _JOINTS = {contract.TOPIC_JOINT_STATES: contract.JOINT_NAMES,
            contract.TOPIC_MOTOR_COMMAND: (contract.JOINT_MOTOR,),
            contract.TOPIC_MOTOR_CURRENT: (contract.JOINT_MOTOR,),
-           contract.TOPIC_RAW_COMMAND: contract.RAW_COMMAND_CHANNELS}
+           contract.TOPIC_RAW_COMMAND: contract.RAW_COMMAND_RECORD_CHANNELS}
 """Names of the JointState topics, in the order the graph's nodes publish them."""
 _FRAMES = {contract.TOPIC_SPRING_WRENCH: contract.FRAME_SPRING,
            contract.TOPIC_LOAD_CELL_WRENCH: contract.FRAME_LOAD_CELL,
@@ -137,6 +137,9 @@ def _columns(record: RunRecord, meta: RunMetadata) -> dict[str, list[tuple[str, 
         for topic, fld in sig.also:
             topics.setdefault(topic, []).append((fld, np.asarray(record.signals[sig.name],
                                                                  dtype=float)))
+    for sig in SIGNALS:  # a record without a defaulted field of a topic it writes
+        if sig.default is not None and sig.topic in topics and sig.name not in record.signals:
+            topics[sig.topic].append((sig.field, np.full(record.grid.n, sig.default)))
     return topics
 
 
@@ -444,6 +447,10 @@ class RunBag:
             placed = None if values is None else plan_grid.place(
                 series[sig.topic].stamp_ns, values, shift_periods=sig.shift_periods,
                 held=sig.held)
+            if placed is None and sig.default is not None and values is None:
+                out[name] = np.full(grid.n, sig.default)  # recorded before the field existed
+                sources[name] = f'{sig.topic} lacks {sig.field}: {sig.default:g}'
+                continue
             if placed is None:
                 notes.append(f'{sig.meaning} not in {sig.topic} (field {sig.field}): not read')
                 continue

@@ -16,6 +16,11 @@ Two kinds of signal, by when they hold:
 torque the driver applied over the period *before* that sample, so it belongs to
 period ``k - 1`` (a bag therefore lacks the torque applied over a run's last period:
 a reader holds the one before).
+
+``answer_delay_periods``: the answer computed from sample ``k`` (its ``setpoint_v``
+and ``enable``) acted from sample ``k + d`` on in a realtime run
+(:func:`sea_hw_driver.timing.applied_schedule` gives what acted over each period).
+Lockstep runs have 0 everywhere, and so do bags recorded before the field existed.
 """
 
 from __future__ import annotations
@@ -56,6 +61,9 @@ class Signal:
         The topic exists only in :data:`CLOSED_LOOP` runs or on a :data:`PENDULUM`.
     also : tuple of (topic, field)
         Other places the same value is published (written, never read).
+    default : float or None
+        The value when the topic is recorded without this field (bags from before the
+        field existed); None: the signal is then not read.
     """
 
     name: str
@@ -67,6 +75,7 @@ class Signal:
     shift_periods: int = 0
     only_when: str | None = None
     also: tuple[tuple[str, str], ...] = ()
+    default: float | None = None
 
     @property
     def held(self) -> bool:
@@ -121,6 +130,10 @@ SIGNALS: tuple[Signal, ...] = (
            COMMAND),
     Signal('enable', contract.TOPIC_RAW_COMMAND, _joint('position', contract.RAW_ENABLE),
            '0/1', 'amplifier enable', COMMAND),
+    Signal('answer_delay_periods', contract.TOPIC_RAW_COMMAND,
+           _joint('position', contract.RAW_ANSWER_DELAY), 'periods',
+           'samples that arrived before the answer to this sample (realtime; 0 in '
+           'lockstep; -1: never answered)', COMMAND, default=0.0),
     Signal('external_torque_nm', contract.TOPIC_EXTERNAL_TORQUE, 'torque_z', 'N·m',
            'external torque on the pendulum', COMMAND, only_when=PENDULUM),
     Signal('grf_horizontal_n', contract.TOPIC_GROUND_REACTION, 'force_x', 'N',

@@ -9,6 +9,11 @@ One control period, exactly as the lockstep graph runs it:
 3. the driver turns the command into the amplifier set point;
 4. the plant advances one period with that set point held.
 
+A realtime run is replayed with its recorded answer delays (``answer_delay_periods``):
+the answer computed from sample ``k`` acts from sample ``k + d`` on, exactly as the
+driver applied it (:func:`sea_hw_driver.timing.applied_schedule`, the one law); until
+then the plant holds the previous answer.
+
 The plan is played by the :class:`~sea_experiments.player.PlanPlayer` the
 ``sequencer`` node uses (inputs, segment and progress events, the angle-limit and
 driver-fault stops).  The result is a :class:`~sea_bag.run_record.RunRecord` of every
@@ -19,7 +24,7 @@ the graph records.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -31,12 +36,37 @@ from sea_bag.signals import COMMAND_FIELDS, MEASUREMENT_FIELDS
 from sea_controller.law import TorqueController
 from sea_experiments import bench
 from sea_experiments.player import PlanPlayer, RunEvent, run_metadata
-from sea_hw_driver.core import DriverCore
+from sea_hw_driver.core import CUT, DriverCore
+from sea_hw_driver.timing import applied_schedule
 from sea_msgs_py import contract
 from sea_plant_sim.params import PlantParams
 from sea_plant_sim.plant import Plant
 
-__all__ = ['run_plan']
+__all__ = ['acting_answers', 'run_plan']
+
+
+def acting_answers(answer_delay_periods: Sequence[int]) -> np.ndarray:
+    """Which sample's answer acts over each period, from the recorded answer delays.
+
+    Parameters
+    ----------
+    answer_delay_periods
+        Per sample ``k``: the answer computed from it acted from sample ``k + d`` on;
+        negative: never applied (missed or superseded).
+
+    Returns
+    -------
+    numpy.ndarray of int
+        Per period: the sample whose answer acts over it; -1 before the first one
+        (the bench holds what it had).  All-zero delays give ``0, 1, 2, ...``.
+    """
+    delays = np.asarray(answer_delay_periods, dtype=np.int64)
+    samples = np.arange(delays.size, dtype=np.int64)
+    answered = delays >= 0
+    acting, _ = applied_schedule(samples, samples[answered], delays[answered],
+                                 samples[answered].astype(float), np.ones(answered.sum()),
+                                 initial_v=-1.0)
+    return acting.astype(np.int64)
 
 
 def run_plan(plan: Any, plant_params: PlantParams, *,
@@ -46,7 +76,8 @@ def run_plan(plan: Any, plant_params: PlantParams, *,
              duration_s: float | None = None,
              pre_roll_s: float = 0.0,
              progress: Callable[[RunEvent], None] | None = None,
-             plant: Any = None) -> RunRecord:
+             plant: Any = None,
+             answer_delay_periods: Sequence[int] | None = None) -> RunRecord:
     """Run ``plan`` on the simulated bench ``plant_params`` in-process.
 
     Parameters
@@ -77,6 +108,12 @@ def run_plan(plan: Any, plant_params: PlantParams, *,
         :class:`~sea_plant_sim.plant.Plant` (``reset``, ``sample``, ``step``,
         ``truth_vector``, ``time_s``); default: ``Plant(plant_params)``.  The driver and
         controller are still configured from ``plant_params`` (what the lab believes).
+    answer_delay_periods
+        A realtime run's recorded answer delays, one per plan sample (see
+        :func:`acting_answers`; the record's ``answer_delay_periods``, or
+        :func:`sea_experiments.resim.answer_schedule` of its bag).  The answer
+        computed from sample ``k`` acts from ``k + d`` on.  Default: lockstep (0 everywhere).
+        Samples past its end are answered in time.
 
     Returns
     -------
@@ -99,6 +136,7 @@ def run_plan(plan: Any, plant_params: PlantParams, *,
     plant.reset()
     sample = plant.sample()
     n_pre = int(round(pre_roll_s / dt_s))
+    act = CUT  # the bench's output before any answer
     for _ in range(n_pre):
         m = driver.process_sample(sample, plant.time_s)
         measured = m.spring_torque_nm if feedback == 'spring' else m.load_cell_torque_nm
@@ -111,6 +149,13 @@ def run_plan(plan: Any, plant_params: PlantParams, *,
                             duration_s=player.duration_s,
                             controller_requested=ctrl_settings or None)
 
+    delays = np.zeros(n, dtype=np.int64)
+    if answer_delay_periods is not None:
+        given = np.asarray(answer_delay_periods, dtype=float)[:n]
+        delays[:given.size] = np.where(np.isfinite(given), given, -1).astype(np.int64)
+    acting = acting_answers(delays)
+    answers: list[Any] = []
+    held = act  # what the bench holds when the plan starts (the pre-roll's last answer)
     inputs = player.inputs(0, n)
     ref, motor_open = inputs.reference_nm, inputs.motor_command_nm
     ext, grf_h, grf_v = inputs.external_torque_nm, inputs.grf_horizontal_n, inputs.grf_vertical_n
@@ -132,12 +177,17 @@ def run_plan(plan: Any, plant_params: PlantParams, *,
             command = controller.update(float(ref[k]), measured, dt_s, m.output_angle_rad)
         else:
             command = float(motor_open[k])
-        act = driver.command(command)
+        act = driver.command(command)  # the answer to sample k
+        answers.append(act)
+        if acting[k] >= 0:
+            held = answers[acting[k]]
+        applied = held
         out['reference_nm'][k] = ref[k]
         out['motor_command_nm'][k] = command
-        out['motor_torque_nm'][k] = act.motor_torque_nm
+        out['motor_torque_nm'][k] = applied.motor_torque_nm
         out['setpoint_v'][k] = act.setpoint_v
         out['enable'][k] = 1.0 if act.enable else 0.0
+        out['answer_delay_periods'][k] = delays[k]
         out['external_torque_nm'][k] = ext[k]
         out['grf_horizontal_n'][k] = grf_h[k]
         out['grf_vertical_n'][k] = grf_v[k]
@@ -146,7 +196,8 @@ def run_plan(plan: Any, plant_params: PlantParams, *,
             _note(event, events, progress)
         if player.finished:
             break
-        sample = plant.step(act.setpoint_v, act.enable, external_torque_nm=float(ext[k]),
+        sample = plant.step(applied.setpoint_v, applied.enable,
+                            external_torque_nm=float(ext[k]),
                             grf_horizontal_n=float(grf_h[k]),
                             grf_vertical_n=float(grf_v[k]))
     stop = k + 1

@@ -9,6 +9,10 @@ reproduces a lockstep graph run exactly::
 
     from sea_bag import RunBag
     record = resimulate(RunBag.open(BAG).metadata)
+
+Given the bag itself (``resimulate(RunBag.open(BAG))``) it also replays a realtime
+run's answer delays (:func:`answer_schedule`): which controller answer acted over
+which period, so a realtime run is reproduced delay included.
 """
 
 from __future__ import annotations
@@ -16,7 +20,11 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from sea_bag.run_metadata import RunMetadata
+import numpy as np
+
+from sea_bag import signals
+from sea_bag.record_bag import RunBag
+from sea_bag.run_metadata import CLOCK_LOCKSTEP, RunMetadata
 from sea_bag.run_record import RunRecord
 from sea_controller.law import CONTROLLER_SCHEMA
 from sea_experiments import bench
@@ -59,15 +67,44 @@ def driver_settings(metadata: Mapping[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in (metadata.get('driver') or {}).items() if k in DRIVER_SCHEMA}
 
 
-def resimulate(metadata: Mapping[str, Any], plant: PlantParams | str | None = None, *,
+def answer_schedule(bag: RunBag) -> np.ndarray:
+    """The recorded answer delay of every plan sample of ``bag`` (``run_plan``'s input).
+
+    Read from ``/sea/raw/command`` as recorded (not held on the grid): per sample
+    ``k`` the ``answer_delay_periods`` of the answer stamped ``t_k``, -1 where no answer
+    to it was sent (missed or superseded).  A bag without the field (recorded before
+    it existed, lockstep) gives 0 for every answered sample.
+    """
+    grid = bag.record([signals.CLOCK_SIGNAL]).grid
+    sig = signals.signal('answer_delay_periods')
+    delays = np.full(grid.n, -1, dtype=np.int64)
+    if sig.topic not in bag.bag.topics:
+        raise MetadataError(f'bag {bag.name!r} has no {sig.topic}: no answer schedule')
+    series = bag.bag.series_many([sig.topic])[sig.topic]
+    k = (np.asarray(series.stamp_ns, dtype=np.int64) - grid.origin_ns) // grid.period_ns
+    on_grid = ((np.asarray(series.stamp_ns, dtype=np.int64) - grid.origin_ns)
+               % grid.period_ns == 0) & (k >= 0) & (k < grid.n)
+    values = series.fields.get(sig.field)
+    if values is None:
+        values = np.full(len(series.stamp_ns), sig.default)
+    values = np.where(np.isfinite(values), values, -1)
+    delays[k[on_grid]] = values[on_grid].astype(np.int64)
+    return delays
+
+
+def resimulate(metadata: Mapping[str, Any] | RunBag,
+               plant: PlantParams | str | None = None, *,
                overrides: Mapping[str, Any] | None = None, keep_driver: bool = True,
-               duration_s: float | None = None) -> RunRecord:
+               duration_s: float | None = None,
+               answer_delay_periods: Any = None) -> RunRecord:
     """Run the recorded experiment again, offline.
 
     Parameters
     ----------
     metadata
-        The bag's run metadata (``RunBag.open(path).metadata``, or the stored mapping).
+        The bag's run metadata (``RunBag.open(path).metadata``, or the stored mapping),
+        or the opened bag: then a realtime run's answer delays are replayed too
+        (:func:`answer_schedule`).
     plant
         The model to run: a profile name/path or parameters; default the
         bench's own plant from the metadata (simulated benches).
@@ -78,7 +115,18 @@ def resimulate(metadata: Mapping[str, Any], plant: PlantParams | str | None = No
         ones matching the model.
     duration_s
         Stop early.
+    answer_delay_periods
+        The answer delay of every plan sample (see
+        :func:`sea_experiments.offline.acting_answers`); default: the bag's when
+        ``metadata`` is a realtime bag, else 0 (lockstep).
     """
+    if isinstance(metadata, RunBag):
+        bag = metadata
+        metadata = bag.metadata
+        if metadata is None:
+            raise MetadataError(f'bag {bag.name!r} has no run metadata')
+        if answer_delay_periods is None and metadata.get('clock_mode') != CLOCK_LOCKSTEP:
+            answer_delay_periods = answer_schedule(bag)
     if not isinstance(metadata, RunMetadata) and metadata.get('plan'):
         metadata = RunMetadata.from_dict(metadata)
     plan = plan_from_metadata(metadata)
@@ -94,4 +142,5 @@ def resimulate(metadata: Mapping[str, Any], plant: PlantParams | str | None = No
                     controller_overrides=controller_settings(metadata),
                     driver_overrides=driver_settings(metadata) if keep_driver else None,
                     duration_s=duration_s,
-                    pre_roll_s=int(metadata.get('plan_start_ns') or 0) * 1e-9)
+                    pre_roll_s=int(metadata.get('plan_start_ns') or 0) * 1e-9,
+                    answer_delay_periods=answer_delay_periods)
