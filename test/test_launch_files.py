@@ -177,3 +177,38 @@ def test_sequencer_launch_runs_the_experiment_on_the_benchs_clock(monkeypatch, t
 def test_sequencer_launch_refuses_bad_arguments(arguments, match, monkeypatch):
     with pytest.raises(ValueError, match=match):
         evaluate('sequencer.launch.py', monkeypatch, **arguments)
+
+
+def test_launched_bench_runs_in_lockstep_and_holds_a_step(graph, monkeypatch):
+    """The nodes as ``ros2 launch`` starts them (renamed, with the launch's parameter
+    files) form a lockstep bench whose closed loop holds a torque step."""
+    import rclpy
+    from bench_probe import BenchProbe, series
+
+    from sea_controller.law import CONTROLLER_SCHEMA
+
+    step_at_s, end_s, step_nm = 0.3, 1.5, 10.0
+    launched = nodes(evaluate('bench.launch.py', monkeypatch, profile='thesis_sim',
+                              clock_mode='lockstep', experiment='large_force_bandwidth'))
+    for node in launched:
+        (path,) = node.kwargs['parameters']
+        graph.start(node.kwargs['name'], node.kwargs['package'], node.kwargs['executable'],
+                    ['--ros-args', '-r', f"__node:={node.kwargs['name']}",
+                     '--params-file', path])
+    rclpy.init()
+    probe = BenchProbe(lambda t: step_nm if t >= step_at_s else 0.0)
+    try:
+        assert probe.spin_until(lambda: probe.sim_time_s >= end_s, timeout_s=150), \
+            f'lockstep stalled at {probe.sim_time_s:.3f} s'
+        graph.check_alive()
+    finally:
+        probe.destroy_node()
+        rclpy.shutdown()
+    t, spring = series(probe.spring)
+    ratio = load_profile('thesis_sim').hydraulic_ratio
+    kp = CONTROLLER_SCHEMA.resolve({})['kp']
+    settled = spring[(t > end_s - 0.3) & (t < end_s)]
+    # a PI loop: at most the P-only steady-state error, step / (1 + kp r)
+    error = step_nm - settled.mean()
+    assert -0.3 <= error <= step_nm / (1 + kp * ratio) + 0.3, error
+    assert not any(fault for _, _, fault in probe.driver_status)
