@@ -40,3 +40,40 @@ def test_help_is_plain_text(package, executable, tmp_path):
         for profile in available_profiles():
             assert any(line.split()[:1] == [profile] for line in lines), profile
     assert list(tmp_path.iterdir()) == []  # --help writes nothing
+
+
+NODES = {
+    ('sea_plant_sim', 'plant_sim'): 'sea_plant_sim.plant_node',
+    ('sea_hw_driver', 'hw_driver'): 'sea_hw_driver.driver_node',
+    ('sea_controller', 'torque_controller'): 'sea_controller.controller_node',
+    ('sea_experiments', 'sequencer'): 'sea_experiments.sequencer_node',
+    ('sea_bag', 'bag_recorder'): 'sea_bag.recorder_node',
+}
+
+
+@pytest.mark.parametrize('package, executable', sorted(NODES))
+def test_node_help_lists_its_parameters(package, executable, tmp_path):
+    import importlib
+
+    schema = importlib.import_module(NODES[(package, executable)]).NODE_SCHEMA
+    proc = subprocess.run([str(find_executable(package, executable)), '--help'],
+                          env=isolated_env(), capture_output=True, text=True, timeout=120,
+                          cwd=tmp_path)
+    assert proc.returncode == 0 and proc.stderr == '', proc.stderr
+    text = proc.stdout
+    assert text.startswith(f'usage: ros2 run {package} {executable}')
+    assert '``' not in text and ':class:' not in text
+    raw = text.splitlines()
+    for spec in schema:  # every parameter, with its default and unit
+        assert f'  {spec.name}' in raw, spec.name
+        block = []
+        for line in raw[raw.index(f'  {spec.name}') + 1:]:
+            if not line.startswith(' ' * 6):
+                break
+            block.append(line.strip())
+        about = ' '.join(block)
+        assert f'default {spec.default!r}' in about and spec.unit in about, spec.name
+    if executable == 'sequencer':
+        firsts = [line.split()[0] for line in raw if line.startswith('  ') and line.strip()]
+        assert set(EXPERIMENTS) <= set(firsts)
+    assert list(tmp_path.iterdir()) == []

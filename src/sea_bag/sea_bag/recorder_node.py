@@ -46,6 +46,7 @@ from sea_bag.run_metadata import (
     STATUS_ABORTED,
 )
 from sea_msgs_py import contract
+from sea_msgs_py.cli import node_help, wants_help
 from sea_msgs_py.node import EVENTS_QOS, builtin, init_rclpy
 from sea_msgs_py.params import ParamSchema, ParamSpec
 
@@ -180,6 +181,9 @@ def _alive(pid: int) -> bool:
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run sea_bag bag_recorder`` (started by the sequencer)."""
+    if wants_help(args):
+        sys.stdout.write(node_help('sea_bag', 'bag_recorder', __doc__, NODE_SCHEMA))
+        return 0
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 

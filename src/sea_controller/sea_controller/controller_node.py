@@ -14,6 +14,7 @@ read-only.  ``ros2 param describe`` shows each parameter's unit, range and flag.
 
 from __future__ import annotations
 
+import sys
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -23,6 +24,7 @@ from sensor_msgs.msg import JointState
 
 from sea_controller.law import CONTROLLER_SCHEMA, TorqueController
 from sea_msgs_py import contract, messages
+from sea_msgs_py.cli import node_help, wants_help
 from sea_msgs_py.node import (
     CONTROL_QOS,
     DIAGNOSTICS_QOS,
@@ -140,6 +142,9 @@ class TorqueControllerNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run sea_controller torque_controller``."""
+    if wants_help(args):
+        sys.stdout.write(node_help('sea_controller', 'torque_controller', __doc__, NODE_SCHEMA))
+        return 0
     return run_node(TorqueControllerNode, args)
 
 

@@ -49,6 +49,7 @@ from sea_experiments.graph import ExecutableNotFoundError, find_executable
 from sea_experiments.player import PlanInputs
 from sea_experiments.sequencer import Action, BenchView, Sequencer, Step, Timeouts
 from sea_msgs_py import contract, messages
+from sea_msgs_py.cli import node_help, wants_help
 from sea_msgs_py.node import CONTROL_QOS, EVENTS_QOS, builtin, init_rclpy
 from sea_msgs_py.params import ParamSchema, ParamSpec
 
@@ -242,6 +243,14 @@ class SequencerNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run sea_experiments sequencer``."""
+    if wants_help(args):
+        from sea_experiments.cli import catalogue
+
+        sys.stdout.write(node_help(
+            'sea_experiments', 'sequencer', __doc__, NODE_SCHEMA,
+            epilog='Every other -p NAME:=VALUE is a parameter of the experiment.\n\n'
+            + catalogue(profiles=False)))
+        return 0
     import rclpy
     from rclpy.signals import SignalHandlerOptions
 

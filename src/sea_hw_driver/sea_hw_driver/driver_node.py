@@ -32,6 +32,7 @@ changed under a running bench.
 from __future__ import annotations
 
 import json
+import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -53,6 +54,7 @@ from sea_hw_driver.core import (
 from sea_hw_driver.owner import CommandClaim
 from sea_hw_driver.timing import RealtimeDriver, Send
 from sea_msgs_py import contract, messages
+from sea_msgs_py.cli import node_help, wants_help
 from sea_msgs_py.node import (
     CONTROL_QOS,
     DIAGNOSTICS_QOS,
@@ -359,6 +361,9 @@ class HardwareDriverNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run sea_hw_driver hw_driver``."""
+    if wants_help(args):
+        sys.stdout.write(node_help('sea_hw_driver', 'hw_driver', __doc__, NODE_SCHEMA))
+        return 0
     return run_node(HardwareDriverNode, args)
 
 

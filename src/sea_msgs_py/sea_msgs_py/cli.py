@@ -123,3 +123,42 @@ def fail(message: str, status: int = 2) -> int:
     """Print ``error: message`` (one line) on stderr and return ``status``."""
     print(f'error: {one_line(message)}', file=sys.stderr, flush=True)
     return status
+
+
+def wants_help(args: list[str] | None) -> bool:
+    """``-h`` or ``--help`` among a node's own arguments (before any ``--ros-args``)."""
+    own = list(sys.argv[1:] if args is None else args)
+    if '--ros-args' in own:
+        own = own[:own.index('--ros-args')]
+    return '-h' in own or '--help' in own
+
+
+def node_help(package: str, executable: str, doc: str, schema, epilog: str = '') -> str:
+    """Plain-text ``--help`` of a node: its summary, usage, and every parameter of ``schema``
+    (an iterable of :class:`sea_msgs_py.params.ParamSpec`) with default, unit, range and
+    whether it is read-only."""
+    import textwrap
+
+    lines = [f'usage: ros2 run {package} {executable} [--ros-args -p NAME:=VALUE ... '
+             '| --params-file FILE]', '', plain_text(doc.split('\n\n', 1)[0]), '',
+             'parameters:']
+    for spec in schema:
+        facts = [f'default {spec.default!r}']
+        if spec.unit:
+            facts.append(spec.unit)
+        if spec.lower is not None or spec.upper is not None:
+            below = '<' if spec.exclusive_lower else '<='
+            above = '<' if spec.exclusive_upper else '<='
+            low = '' if spec.lower is None else f'{spec.lower:g} {below} '
+            high = '' if spec.upper is None else f' {above} {spec.upper:g}'
+            facts.append(f'{low}value{high}')
+        if spec.choices:
+            facts.append('one of ' + ', '.join(map(str, spec.choices)))
+        if spec.read_only:
+            facts.append('read-only')
+        lines.append(f'  {spec.name}')
+        lines.append(textwrap.fill(f"{one_line(plain_text(spec.doc))} ({'; '.join(facts)})",
+                                   92, initial_indent=' ' * 6, subsequent_indent=' ' * 6))
+    if epilog:
+        lines += ['', epilog]
+    return '\n'.join(lines) + '\n'

@@ -26,6 +26,7 @@ Clock modes
 
 from __future__ import annotations
 
+import sys
 import time
 
 from geometry_msgs.msg import WrenchStamped
@@ -36,6 +37,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from sea_msgs_py import contract, messages
+from sea_msgs_py.cli import node_help, wants_help
 from sea_msgs_py.node import (
     CLOCK_QOS,
     CONTROL_QOS,
@@ -46,7 +48,7 @@ from sea_msgs_py.node import (
 )
 from sea_msgs_py.params import ParamSchema, ParamSpec
 from sea_plant_sim.params import SCHEMA as PLANT_SCHEMA
-from sea_plant_sim.params import load_profile
+from sea_plant_sim.params import available_profiles, load_profile
 from sea_plant_sim.plant import Plant
 
 PLANT_PREFIX = 'plant.'
@@ -174,6 +176,12 @@ class PlantSimNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run sea_plant_sim plant_sim``."""
+    if wants_help(args):
+        sys.stdout.write(node_help(
+            'sea_plant_sim', 'plant_sim', __doc__, NODE_SCHEMA,
+            epilog='plant profiles: ' + ', '.join(available_profiles())
+            + '; every plant parameter is also declared as plant.<name> (read-only)'))
+        return 0
     return run_node(PlantSimNode, args)
 
 

@@ -21,15 +21,15 @@ def _profile_summary(name: str) -> str:
     return ' '.join(words)
 
 
-def catalogue() -> str:
-    """``--help`` text listing the experiments and the plant profiles with one line each."""
+def catalogue(profiles: bool = True) -> str:
+    """``--help`` text listing the experiments (and the plant profiles) with one line each."""
     def table(rows: list[tuple[str, str]]) -> list[str]:
         width = max(len(name) for name, _ in rows) + 2
         return [textwrap.fill(text, 92, initial_indent=f'  {name:<{width}}',
                               subsequent_indent=' ' * (width + 2)) for name, text in rows]
 
-    experiments = [(name, d.summary) for name, d in EXPERIMENTS.items()]
-    profiles = [(name, _profile_summary(name)) for name in available_profiles()]
-    return '\n'.join(['experiments:', *table(experiments), '',
-                      'plant profiles (--profile, or the path of a profile YAML):',
-                      *table(profiles)])
+    lines = ['experiments:', *table([(name, d.summary) for name, d in EXPERIMENTS.items()])]
+    if profiles:
+        lines += ['', 'plant profiles (--profile, or the path of a profile YAML):',
+                  *table([(name, _profile_summary(name)) for name in available_profiles()])]
+    return '\n'.join(lines)
