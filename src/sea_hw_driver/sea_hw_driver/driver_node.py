@@ -51,7 +51,7 @@ from sea_hw_driver.core import (
     Measurement,
     read_raw_sample,
 )
-from sea_hw_driver.owner import CommandClaim
+from sea_hw_driver.owner import UNKNOWN_NODE, CommandClaim
 from sea_hw_driver.timing import RealtimeDriver, Send
 from sea_msgs_py import contract, messages
 from sea_msgs_py.cli import node_help, wants_help
@@ -106,6 +106,8 @@ class HardwareDriverNode(Node):
         self.rt = RealtimeDriver(self.core)
         self.claim = CommandClaim(values['command_owner'], values['open_loop_owner'])
         self._latest_sample_ns: int | None = None
+        self._writers_matched = -1
+        self._writers_settled = False
         self.malformed_total = 0
         self._unknown_logged: set[str] = set()
 
@@ -121,8 +123,8 @@ class HardwareDriverNode(Node):
         self._diag_pub = pub(DiagnosticArray, contract.TOPIC_DIAGNOSTICS, DIAGNOSTICS_QOS)
         self.create_subscription(JointState, contract.TOPIC_RAW_SENSORS, self._on_raw,
                                  CONTROL_QOS)
-        self.create_subscription(JointState, contract.TOPIC_MOTOR_COMMAND, self._on_command,
-                                 CONTROL_QOS)
+        self._command_sub = self.create_subscription(
+            JointState, contract.TOPIC_MOTOR_COMMAND, self._on_command, CONTROL_QOS)
         self.create_subscription(String, contract.TOPIC_CONTROLLER_DESCRIPTION,
                                  self._on_controller_description, EVENTS_QOS)
         self.create_service(Trigger, contract.SERVICE_DRIVER_RESET, self._on_reset)
@@ -185,6 +187,8 @@ class HardwareDriverNode(Node):
     def _on_raw_realtime(self, msg: JointState, stamp: int, now: float) -> None:
         """Realtime: the bench samples on its own clock and holds the last set point."""
         raw, problem = self._parse_sample(msg)
+        if self.core.command_overdue(now):
+            self._drain_commands()
         send = self.rt.on_sample(raw, stamp, now, problem)
         if self.core.last is not None:
             self._publish_measurement(stamp, self.core.last)
@@ -226,11 +230,32 @@ class HardwareDriverNode(Node):
     def _on_command_realtime(self, stamp: int, torque: float) -> None:
         self._send_answer(self.rt.on_command(stamp, torque, time.monotonic()))
 
+    def _drain_commands(self) -> None:
+        """Process the commands already delivered but not yet handed to a callback.
+
+        Before the wall-time watchdog blames the controller: when this process was
+        itself held up (CPU load), its executor may run a timer or a raw sample before
+        the commands waiting in its own queue.
+        """
+        sub = self._command_sub
+        for _ in range(1000):
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            if taken is None:
+                return
+            self._on_command(taken[0])
+
     def _send_answer(self, send: Send | None) -> None:
         if send is not None:
             self._send(send.stamp_ns, send.actuation, send.delay_periods)
 
     def _send(self, stamp: int, actuation: Actuation, delay_periods: int = 0) -> None:
+        if actuation.saturated:
+            self.get_logger().warn(
+                f'motor command clipped to {actuation.motor_torque_nm:.4g} N·m '
+                f'({actuation.current_a:.3g} A, {actuation.setpoint_v:.3g} V): current limit '
+                f'or restart ramp ({self.core.saturated_total} clipped so far)',
+                throttle_duration_sec=5.0)
         self._raw_pub.publish(messages.make_joint_state(
             stamp, contract.RAW_COMMAND_RECORD_CHANNELS,
             position=[actuation.setpoint_v, 1.0 if actuation.enable else 0.0,
@@ -248,6 +273,8 @@ class HardwareDriverNode(Node):
     def _check_deadlines(self) -> None:
         now = time.monotonic()
         if self.realtime:
+            if self.core.command_overdue(now):
+                self._drain_commands()
             self._send_answer(self.rt.on_timer(now))  # the wall-time watchdog cuts at once
             self._report_faults()
         if (self._pending_ns is not None
@@ -272,9 +299,21 @@ class HardwareDriverNode(Node):
             self.claim.owner_described(enabled)
 
     def _check_writers(self) -> None:
-        """Second writers on the command topic: logged once each, a fault while present."""
+        """Second writers on the command topic: logged once each, a fault while present.
+
+        The graph query costs milliseconds of this process's time on a loaded machine,
+        so it runs only when the number of matched writers changed, or while the last
+        answer was not settled (an endpoint still unnamed, or not all of them listed);
+        the matched count costs about a microsecond.
+        """
+        count = self._command_sub.get_publisher_count()
+        if count == self._writers_matched and self._writers_settled:
+            return
         writers = [(e.node_name, e.node_namespace) for e in
                    self.get_publishers_info_by_topic(contract.TOPIC_MOTOR_COMMAND)]
+        self._writers_matched = count
+        self._writers_settled = (len(writers) == count
+                                 and all(n != UNKNOWN_NODE for n, _ in writers))
         for name in self.claim.update_graph(writers, time.monotonic()):
             self.get_logger().error(f'second writer on {contract.TOPIC_MOTOR_COMMAND}: '
                                     f'node {name} is not the command owner '
