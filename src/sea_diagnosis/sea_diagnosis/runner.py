@@ -290,7 +290,8 @@ def simulate(setup: RunSetup, params: PlantParams, *, delay_periods: int = 0,
         Plant parameters; ``setup.plant_overrides`` must already be applied (see
         :func:`sea_diagnosis.data.model_for`).
     delay_periods
-        Transport delay of the amplifier set point, control periods (>= 0).
+        Transport delay of the amplifier set point, control periods (>= 0), added to the
+        plant's ``amplifier.transport_delay_s``.
     noise
         Keep the plant's sensor noise (default off: the model's expected signals).
     keep_raw
@@ -303,6 +304,8 @@ def simulate(setup: RunSetup, params: PlantParams, *, delay_periods: int = 0,
     delay = int(delay_periods)
     if delay != delay_periods or delay < 0:
         raise DiagnosisError(f'delay_periods: must be a whole number >= 0, got {delay_periods!r}')
+    # the plant's own set-point latency (a calibrated profile's), in whole periods
+    delay += int(round(params['amplifier.transport_delay_s'] / setup.control_period_s))
     k = params.kernel
     if not noise:
         k = k.copy()

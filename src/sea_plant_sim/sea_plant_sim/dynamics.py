@@ -64,6 +64,7 @@ from sea_plant_sim.params import (
     K_AIR_N,
     K_AIR_R,
     K_B_KNEE,
+    K_BACKLASH,
     K_BETA_L,
     K_BO,
     K_CS,
@@ -85,6 +86,7 @@ from sea_plant_sim.params import (
     K_K_INT,
     K_K_KNEE,
     K_K_LC,
+    K_K_ORIF,
     K_K_TP,
     K_KS,
     K_KT,
@@ -97,6 +99,7 @@ from sea_plant_sim.params import (
     K_P0,
     K_P_CASE,
     K_P_CHARGE,
+    K_P_ORIF,
     K_P_PRE,
     K_PF_A,
     K_PF_F,
@@ -147,6 +150,18 @@ def amplifier_command(setpoint_v: float, enable: float, k: np.ndarray) -> float:
     if i_cmd < -lim:
         return -lim
     return i_cmd
+
+
+@nb.njit(cache=True, inline='always', error_model='numpy')
+def _engaged(defl: float, half_play: float) -> float:
+    """Deflection that loads the spring: dead zone of +-``half_play`` (backlash)."""
+    if half_play <= 0.0:
+        return defl
+    if defl > half_play:
+        return defl - half_play
+    if defl < -half_play:
+        return defl + half_play
+    return 0.0
 
 
 @nb.njit(cache=True, error_model='numpy')
@@ -222,6 +237,14 @@ def rhs(x: np.ndarray, u: np.ndarray, k: np.ndarray, f: np.ndarray, jm: np.ndarr
     d_p = k[K_DP]
     d_a = k[K_DA]
     q_ab = k_ab * dp
+    g_orif = 0.0
+    k_orif = k[K_K_ORIF]
+    if k_orif > 0.0:
+        # turbulent (orifice) leakage, laminar near dp = 0: q = k_o dp / sqrt(|dp| + p_t)
+        adp_o = abs(dp) + k[K_P_ORIF]
+        s_orif = math.sqrt(adp_o)
+        q_ab += k_orif * dp / s_orif
+        g_orif = k_orif * (0.5 * abs(dp) + k[K_P_ORIF]) / (adp_o * s_orif)
     q_a = d_p * wp - q_ab - k_ext * (pa - k[K_P_CASE]) + q_cva - d_a * wv
     q_b = -d_p * wp + q_ab - k_ext * (pb - k[K_P_CASE]) + q_cvb + d_a * wv
     s_a = k[K_THALF] + thv
@@ -238,15 +261,15 @@ def rhs(x: np.ndarray, u: np.ndarray, k: np.ndarray, f: np.ndarray, jm: np.ndarr
     if want_jac:
         dh_a = (dbeta_a * pa - beta_a) / (pa * pa * vol_a)
         dh_b = (dbeta_b * pb - beta_b) / (pb * pb * vol_b)
-        jm[X_YA, X_YA] = pa * (dh_a * q_a + h_a * (-k_ab - k_ext - g_a))
-        jm[X_YA, X_YB] = h_a * k_ab * pb
+        jm[X_YA, X_YA] = pa * (dh_a * q_a + h_a * (-k_ab - g_orif - k_ext - g_a))
+        jm[X_YA, X_YB] = h_a * (k_ab + g_orif) * pb
         jm[X_YA, X_WP] = h_a * d_p
         jm[X_YA, X_WV] = -h_a * d_a
         jm[X_YA, X_VACC] = h_a * g_a * dpacc
         if s_a > 0.0:
             jm[X_YA, X_THV] = -h_a * q_a * d_a / vol_a
-        jm[X_YB, X_YB] = pb * (dh_b * q_b + h_b * (-k_ab - k_ext - g_b))
-        jm[X_YB, X_YA] = h_b * k_ab * pa
+        jm[X_YB, X_YB] = pb * (dh_b * q_b + h_b * (-k_ab - g_orif - k_ext - g_b))
+        jm[X_YB, X_YA] = h_b * (k_ab + g_orif) * pa
         jm[X_YB, X_WP] = -h_b * d_p
         jm[X_YB, X_WV] = h_b * d_a
         jm[X_YB, X_VACC] = h_b * g_b * dpacc
@@ -257,12 +280,14 @@ def rhs(x: np.ndarray, u: np.ndarray, k: np.ndarray, f: np.ndarray, jm: np.ndarr
         jm[X_VACC, X_VACC] = -(g_a + g_b) * dpacc
 
     # ---- series spring (optionally softening, Dahl hysteresis) and vane
-    defl = thv - tho
+    defl = _engaged(thv - tho, k[K_BACKLASH])
     rate = wv - wo
     adefl = abs(defl)
     k_s = k[K_KS]
     t_el = k_s * defl * (1.0 - k[K_SOFT] * adefl)
     k_tan = k_s * (1.0 - 2.0 * k[K_SOFT] * adefl)
+    if k[K_BACKLASH] > 0.0 and defl == 0.0:
+        k_tan = 0.0  # inside the play: no elastic torque, no elastic stiffness
     c_s = k[K_CS]
     t_spring = t_el + z + c_s * rate
     hump, dhump, th_v = stribeck_split(wv, k[K_AF_A], k[K_AF_WST], k[K_AF_WC])
@@ -513,7 +538,7 @@ def initial_state(k: np.ndarray, x: np.ndarray) -> None:
 @nb.njit(cache=True, error_model='numpy')
 def spring_torque(x: np.ndarray, k: np.ndarray) -> float:
     """Torque transmitted by the spring (elastic + hysteresis + damping), N m."""
-    defl = x[X_THV] - x[X_THO]
+    defl = _engaged(x[X_THV] - x[X_THO], k[K_BACKLASH])
     return (k[K_KS] * defl * (1.0 - k[K_SOFT] * abs(defl)) + x[X_Z]
             + k[K_CS] * (x[X_WV] - x[X_WO]))
 

@@ -36,11 +36,15 @@ from sea_msgs_py.jit import refresh_stale_cache
 from sea_msgs_py.params import ParameterError, ParamSchema, ParamSpec, flatten
 
 __all__ = [
-    'PROFILE_DIR', 'SCHEMA', 'UNITS', 'ParameterError', 'PlantParams', 'available_profiles',
-    'load_profile', 'resolve', 'N_KERNEL', 'KERNEL_SOURCES',
+    'CALIBRATION_KEY', 'PROFILE_DIR', 'SCHEMA', 'UNITS', 'ParameterError', 'PlantParams',
+    'available_profiles', 'load_profile', 'profile_calibration', 'resolve', 'N_KERNEL',
+    'KERNEL_SOURCES',
 ]
 
 PROFILE_DIR = Path(__file__).resolve().parent / 'profiles'
+CALIBRATION_KEY = 'calibration'
+"""Top-level key of a calibrated profile's provenance section (read by
+:func:`profile_calibration`, ignored by :func:`load_profile`)."""
 P_ATM_PA = 101325.0
 GRAVITY_M_S2 = 9.81
 
@@ -72,6 +76,11 @@ _TABLE = [
     _spec('amplifier.current_loop_bandwidth_hz', 2000.0, 'Hz',
           'closed current-loop bandwidth (first order while the voltage is not clipped)',
           0.0, gt=True),
+    _spec('amplifier.gain_error', 1.0, '-',
+          'true amplifier gain / amplifier.gain_a_per_v (the driver keeps the datasheet gain)',
+          0.0, 10.0, gt=True),
+    _spec('amplifier.transport_delay_s', 0.0, 's',
+          'set-point latency (communication, filters), whole control periods', 0.0, 1.0),
     # -------------------------------------------------------------- gearbox
     _spec('gearbox.ratio', ds.GEAR_RATIO, '-', 'motor speed / pump speed', 0.0, gt=True),
     _spec('gearbox.efficiency', 1.0, '-',
@@ -95,6 +104,12 @@ _TABLE = [
           'share of the nominal leakage that goes to the case drain (lost from the circuit)',
           0.0, 1.0),
     _spec('pump.case_pressure_pa', P_ATM_PA, 'Pa', 'case-drain (reservoir) pressure, absolute',
+          0.0, gt=True),
+    _spec('pump.orifice_leakage_fraction', 0.0, '-',
+          'turbulent (orifice, sqrt dp) internal leakage: share of the nominal flow D_p w_nom '
+          'lost at the nominal pressure (laminar below lines.orifice_transition_pa)', 0.0, 1.0),
+    _spec('pump.orifice_transition_pa', 1.0e4, 'Pa',
+          'pressure difference below which the orifice leakage turns laminar (smooth)',
           0.0, gt=True),
     _spec('pump.friction.referred_to', 'actuator', '-',
           "where the pump friction values below act: 'actuator' = the same table seen at "
@@ -135,6 +150,9 @@ _TABLE = [
     # ---------------------------------------------------------------- lines
     _spec('lines.hose_length_m', 0.6, 'm', 'hose length per line', 0.0),
     _spec('lines.hose_bore_m', 0.006, 'm', 'hose inner diameter', 0.0, gt=True),
+    _spec('lines.extra_volume_m3', 0.0, 'm^3',
+          'per line: hose-wall compliance as an equivalent extra liquid volume '
+          '(V_eq = V beta_L / beta_wall); negative: less volume than modelled', -1.0e-3, 1.0e-3),
     # ---------------------------------------------------------------- fluid
     _spec('fluid.liquid_bulk_modulus_pa', 3.0e9, 'Pa',
           'isothermal bulk modulus of the 60/40 water-glycol liquid', 1e6),
@@ -173,6 +191,9 @@ _TABLE = [
           'Dahl hysteresis half-width z_max (0 = off)', 0.0),
     _spec('spring.hysteresis_stiffness_nm_per_rad', 0.0, 'N m/rad',
           'Dahl initial stiffness sigma (0 = off)', 0.0),
+    _spec('spring.backlash_rad', 0.0, 'rad',
+          'total play of the spring coupling (dead zone of +-backlash/2 in the deflection, '
+          '0 = off)', 0.0, 0.5),
     # --------------------------------------------------------------- output
     _spec('output.mode', 'fixed', '-',
           "'fixed' = held through the load cell, 'pendulum' = free pendulum",
@@ -201,6 +222,9 @@ _TABLE = [
           'motor-shaft encoder resolution', 1),
     _spec('sensors.spring_encoder_counts_per_rev', ds.SPRING_ENCODER_COUNTS_PER_REV, 'counts/rev',
           'spring rotation sensor resolution (deflection)', 1),
+    _spec('sensors.spring_encoder_deadband_rad', 0.0, 'rad',
+          'spring rotation sensor dead band: reads 0 within +-deadband, then sign(d)(|d| - '
+          'deadband) (before the quantisation; 0 = off)', 0.0, 0.5),
     _spec('sensors.output_encoder_counts_per_rev', ds.OUTPUT_ENCODER_COUNTS_PER_REV, 'counts/rev',
           'output encoder resolution', 1),
     _spec('sensors.load_cell_sensitivity_v_per_n', ds.LOAD_CELL_SENSITIVITY_V_PER_N, 'V/N',
@@ -240,6 +264,7 @@ _KERNEL_NAMES = (
     'MODE_FIXED', 'JO', 'MGL', 'BO', 'K_KNEE', 'B_KNEE', 'K_LC', 'L_GRF', 'THETA_O0',
     'ENC_M', 'ENC_S', 'ENC_O', 'LC_SENS', 'LC_LEVER', 'LC_OFF', 'LC_NOISE',
     'PR_SENS', 'PR_OFF', 'PR_NOISE', 'CM_SENS', 'CM_NOISE', 'SUBSTEPS',
+    'K_ORIF', 'P_ORIF', 'BACKLASH', 'DEADBAND',
 )
 N_KERNEL = len(_KERNEL_NAMES)
 """Length of the kernel parameter vector."""
@@ -254,7 +279,8 @@ N_KERNEL = len(_KERNEL_NAMES)
  K_KS, K_SOFT, K_CS, K_HYS_ZMAX, K_HYS_SIGMA,
  K_MODE_FIXED, K_JO, K_MGL, K_BO, K_K_KNEE, K_B_KNEE, K_K_LC, K_L_GRF, K_THETA_O0,
  K_ENC_M, K_ENC_S, K_ENC_O, K_LC_SENS, K_LC_LEVER, K_LC_OFF, K_LC_NOISE,
- K_PR_SENS, K_PR_OFF, K_PR_NOISE, K_CM_SENS, K_CM_NOISE, K_SUBSTEPS) = range(N_KERNEL)
+ K_PR_SENS, K_PR_OFF, K_PR_NOISE, K_CM_SENS, K_CM_NOISE, K_SUBSTEPS,
+ K_K_ORIF, K_P_ORIF, K_BACKLASH, K_DEADBAND) = range(N_KERNEL)
 assert all(globals()['K_' + n] == i for i, n in enumerate(_KERNEL_NAMES))
 
 
@@ -336,6 +362,7 @@ def _profile_values(name_or_path: str | Path, seen: tuple[Path, ...] = ()) -> di
     if path in seen:
         raise ParameterError('base', f'circular profile bases: {[str(p) for p in seen]}')
     data = _read_yaml(path)
+    data.pop(CALIBRATION_KEY, None)  # provenance and uncertainties of a calibrated profile
     base = data.pop('base', None)
     flat: dict[str, Any] = {}
     if base is not None:
@@ -347,6 +374,18 @@ def _profile_values(name_or_path: str | Path, seen: tuple[Path, ...] = ()) -> di
         flat.update(_profile_values(base_ref, seen + (path,)))
     flat.update(flatten(data))
     return flat
+
+
+def profile_calibration(name_or_path: str | Path) -> dict[str, Any] | None:
+    """The ``calibration`` section of a profile written by ``calibrate`` (None if absent).
+
+    It holds the provenance (bags, date, software version), the fitted values with their
+    uncertainties and the gap left between the calibrated model and the healthy bench; it
+    sets no parameter.
+    """
+    _, path = _profile_path(name_or_path)
+    section = _read_yaml(path.resolve()).get(CALIBRATION_KEY)
+    return dict(section) if isinstance(section, Mapping) else None
 
 
 def resolve(values: Mapping[str, Any] | None = None) -> dict[str, Any]:
@@ -548,7 +587,7 @@ class PlantParams:
         k[K_KT] = kt
         k[K_R] = v['motor.resistance_ohm']
         k[K_L] = v['motor.inductance_h']
-        k[K_GAIN] = v['amplifier.gain_a_per_v']
+        k[K_GAIN] = v['amplifier.gain_a_per_v'] * v['amplifier.gain_error']
         k[K_ILIM] = v['amplifier.current_limit_a']
         k[K_VS] = v['amplifier.supply_voltage_v']
         k[K_WC] = 2.0 * math.pi * v['amplifier.current_loop_bandwidth_hz']
@@ -587,6 +626,8 @@ class PlantParams:
         k[K_STOP_C] = v['actuator.end_stop_damping_nm_s_per_rad']
         k[K_STOP_W] = 1e-3
         k[K_V_LINE] = self.line_volume_m3
+        if v['lines.extra_volume_m3'] != 0.0:
+            k[K_V_LINE] = max(self.line_volume_m3 + v['lines.extra_volume_m3'], 1e-8)
         k[K_BETA_L] = v['fluid.liquid_bulk_modulus_pa']
         air = v['fluid.air_fraction']
         k[K_AIR_R] = air / (1.0 - air)
@@ -631,6 +672,12 @@ class PlantParams:
         k[K_CM_SENS] = v['sensors.current_monitor_v_per_a']
         k[K_CM_NOISE] = v['sensors.current_monitor_noise_v']
         k[K_SUBSTEPS] = float(v['integrator.substeps'])
+        # orifice leakage q = k_o dp / sqrt(|dp| + p_t): k_o sqrt(dp_nom) = x D_p w_nom
+        k[K_K_ORIF] = (v['pump.orifice_leakage_fraction'] * v['pump.displacement_m3_per_rad']
+                       * v['pump.nominal_speed_rad_s'] / math.sqrt(v['pump.nominal_pressure_pa']))
+        k[K_P_ORIF] = v['pump.orifice_transition_pa']
+        k[K_BACKLASH] = 0.5 * v['spring.backlash_rad']
+        k[K_DEADBAND] = v['sensors.spring_encoder_deadband_rad']
         k.setflags(write=False)
         return k
 

@@ -169,6 +169,9 @@ class Plant:
         self._work = self._buf[o:]
         self._raw = np.zeros(NRAW)
         self._index = 0
+        # set-point latency of the amplifier, whole control periods (FIFO of set points)
+        self._delay = int(round(params['amplifier.transport_delay_s'] / self.control_period_s))
+        self._fifo = np.zeros(self._delay)
         self.reset()
 
     # ------------------------------------------------------------ state
@@ -178,6 +181,7 @@ class Plant:
         initial_state(self._k, self._x)
         self._u[:] = 0.0
         self._index = 0
+        self._fifo[:] = 0.0
         truth(self._x, self._u, self._k, self._truth1)
 
     @property
@@ -216,6 +220,8 @@ class Plant:
                 if not math.isfinite(val):
                     raise ValueError(f'{name}: must be finite, got {val!r}')
         self._index += 1
+        if self._delay:
+            sp, self._fifo[:-1], self._fifo[-1] = self._fifo[0], self._fifo[1:], sp
         _step_kernel(self._buf, self._piv, self._k, self._seed, self._index,
                      self.control_period_s, self._substeps, sp, 1.0 if enable else 0.0, ext,
                      fh, fv)
@@ -254,6 +260,10 @@ class Plant:
         n = sp.shape[0]
         inputs = np.empty((n, N_INPUTS))
         inputs[:, 0] = _column('setpoint_v', sp, n, 0.0)
+        if self._delay:
+            held = np.concatenate((self._fifo, inputs[:, 0]))
+            inputs[:, 0] = held[:n]
+            self._fifo[:] = held[n:]
         inputs[:, 1] = (_column('enable', enable, n, 1.0) > 0.5).astype(float)
         inputs[:, 2] = _column('external_torque_nm', external_torque_nm, n, 0.0)
         inputs[:, 3] = _column('grf_horizontal_n', grf_horizontal_n, n, 0.0)

@@ -3,7 +3,8 @@
 Channels, in the order of ``contract.RAW_SENSOR_CHANNELS``:
 
 * motor encoder: ``round(N theta_pump cpr_m / 2 pi)`` counts (motor shaft);
-* spring rotation sensor: ``round((theta_v - theta_o) cpr_s / 2 pi)`` counts;
+* spring rotation sensor: ``round(db(theta_v - theta_o) cpr_s / 2 pi)`` counts, ``db`` the
+  sensor's dead band (:func:`deadband`, off by default);
 * output encoder: ``round(theta_o cpr_o / 2 pi)`` counts from hanging;
 * load cell: ``offset + sensitivity * torque / lever + noise`` V;
 * pressures A, B: ``offset + sensitivity * p_abs + noise`` V;
@@ -27,6 +28,7 @@ from sea_plant_sim.dynamics import X_I, X_THO, X_THP, X_THV, X_YA, X_YB, load_ce
 from sea_plant_sim.params import (
     K_CM_NOISE,
     K_CM_SENS,
+    K_DEADBAND,
     K_ENC_M,
     K_ENC_O,
     K_ENC_S,
@@ -40,7 +42,7 @@ from sea_plant_sim.params import (
     K_PR_SENS,
 )
 
-__all__ = ['NRAW', 'gaussian', 'quantise', 'raw_sample', 'splitmix64']
+__all__ = ['NRAW', 'deadband', 'gaussian', 'quantise', 'raw_sample', 'splitmix64']
 
 NRAW = 7
 CH_LOAD_CELL, CH_PRESSURE_A, CH_PRESSURE_B, CH_CURRENT = 0, 1, 2, 3
@@ -82,12 +84,24 @@ def quantise(angle_rad: float, counts_per_rev: float) -> float:
     return math.floor(angle_rad * counts_per_rev / (2.0 * math.pi) + 0.5)
 
 
+@nb.njit(cache=True, inline='always', error_model='numpy')
+def deadband(angle_rad: float, width_rad: float) -> float:
+    """Sensor dead band: 0 within ``+-width``, else ``sign(a)(|a| - width)``."""
+    if width_rad <= 0.0:
+        return angle_rad
+    if angle_rad > width_rad:
+        return angle_rad - width_rad
+    if angle_rad < -width_rad:
+        return angle_rad + width_rad
+    return 0.0
+
+
 @nb.njit(cache=True, error_model='numpy')
 def raw_sample(x: np.ndarray, u: np.ndarray, k: np.ndarray, seed: int, index: int,
                out: np.ndarray) -> None:
     """Raw channels of state ``x`` (inputs ``u``) for sample ``index``, into ``out``."""
     out[0] = quantise(k[K_N] * x[X_THP], k[K_ENC_M])
-    out[1] = quantise(x[X_THV] - x[X_THO], k[K_ENC_S])
+    out[1] = quantise(deadband(x[X_THV] - x[X_THO], k[K_DEADBAND]), k[K_ENC_S])
     out[2] = quantise(x[X_THO], k[K_ENC_O])
     force_n = load_cell_torque(x, u, k) / k[K_LC_LEVER]
     out[3] = (k[K_LC_OFF] + k[K_LC_SENS] * force_n

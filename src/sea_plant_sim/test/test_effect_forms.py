@@ -1,0 +1,195 @@
+"""Physics of the effect forms that are off in every shipped profile (issue 11.2):
+orifice leakage, spring backlash, rotation-sensor dead band, hose compliance, amplifier
+gain error.  Analytic laws, the analytic Jacobian against finite differences, and the
+all-off plant unchanged."""
+
+import math
+
+import numpy as np
+import pytest
+
+from sea_plant_sim.dynamics import (
+    NU,
+    NX,
+    U_EN,
+    U_ICMD,
+    X_THO,
+    X_THV,
+    X_WO,
+    X_WP,
+    X_WV,
+    X_YA,
+    X_YB,
+    amplifier_command,
+    initial_state,
+    rhs,
+    spring_torque,
+)
+from sea_plant_sim.params import K_V_LINE, load_profile
+from sea_plant_sim.sensors import NRAW, raw_sample
+
+BAR = 1e5
+
+
+def _state(p, pa_pa: float, pb_pa: float) -> np.ndarray:
+    x = np.zeros(NX)
+    initial_state(p.kernel, x)
+    x[X_YA] = math.log(pa_pa)
+    x[X_YB] = math.log(pb_pa)
+    return x
+
+
+def _line_a_flow(p, pa_pa: float, pb_pa: float) -> float:
+    """Net flow into line A (m^3/s) at rest, from d ln p_A/dt = beta/(p V) q_A."""
+    x = _state(p, pa_pa, pb_pa)
+    f = np.zeros(NX)
+    jm = np.zeros((NX, NX))
+    rhs(x, np.zeros(NU), p.kernel, f, jm, False)
+    return f[X_YA]
+
+
+def _orifice_flow(p_on, p_off, pa_pa: float, pb_pa: float) -> float:
+    """Orifice leakage from A to B: the rate difference of the same state, times p V/beta."""
+    from sea_plant_sim.fluid import bulk_modulus
+    from sea_plant_sim.params import K_AIR_N, K_AIR_R, K_BETA_L, K_DA, K_P0, K_THALF
+
+    k = p_on.kernel
+    beta, _ = bulk_modulus(pa_pa, k[K_BETA_L], k[K_AIR_R], k[K_AIR_N], k[K_P0])
+    vol = k[K_V_LINE] + k[K_DA] * k[K_THALF]
+    rate = _line_a_flow(p_off, pa_pa, pb_pa) - _line_a_flow(p_on, pa_pa, pb_pa)
+    return rate * pa_pa * vol / beta
+
+
+def test_orifice_leakage_follows_the_square_root_law() -> None:
+    """q = k_o dp / sqrt(|dp| + p_t): at the nominal pressure it loses the stated share of
+    the nominal flow; four times the pressure doubles the flow (turbulent), while the
+    laminar leakage would quadruple; below p_t it is laminar (linear)."""
+    base = load_profile('as_built')
+    on = base.with_overrides({'pump.orifice_leakage_fraction': 0.1,
+                              'pump.orifice_transition_pa': 1e3})
+    dp_nom = base['pump.nominal_pressure_pa']
+    q_nom_flow = base['pump.displacement_m3_per_rad'] * base['pump.nominal_speed_rad_s']
+    p_b = 5 * BAR
+    q = _orifice_flow(on, base, p_b + dp_nom, p_b)
+    assert q == pytest.approx(0.1 * q_nom_flow, rel=2e-3)
+    q4 = _orifice_flow(on, base, p_b + 0.16 * dp_nom, p_b)
+    q1 = _orifice_flow(on, base, p_b + 0.04 * dp_nom, p_b)
+    assert q4 / q1 == pytest.approx(2.0, rel=0.01)
+    # far below the transition: linear in dp, k_o / sqrt(p_t)
+    q_a = _orifice_flow(on, base, p_b + 10.0, p_b)
+    q_b = _orifice_flow(on, base, p_b + 20.0, p_b)
+    assert q_b / q_a == pytest.approx(2.0, rel=0.01)
+    # odd in dp
+    assert _orifice_flow(on, base, p_b, p_b + 0.04 * dp_nom) == pytest.approx(
+        -_orifice_flow(on, base, p_b + 0.04 * dp_nom, p_b), rel=1e-6)
+
+
+def test_backlash_is_a_dead_zone_of_the_spring() -> None:
+    """No elastic torque within +-play/2, then k (|d| - play/2)."""
+    play = 0.02
+    p = load_profile('as_built', {'spring.backlash_rad': play, 'spring.damping_nm_s_per_rad': 0.0})
+    k_s = p['spring.stiffness_nm_per_rad']
+    x = np.zeros(NX)
+    initial_state(p.kernel, x)
+    for defl in (-0.009, 0.0, 0.004, 0.0099):
+        x[X_THV] = defl
+        assert spring_torque(x, p.kernel) == 0.0
+    for defl in (0.03, -0.05):
+        x[X_THV] = defl
+        expect = k_s * (defl - math.copysign(play / 2, defl))
+        assert spring_torque(x, p.kernel) == pytest.approx(expect, rel=1e-12)
+
+
+def test_deadband_sensor_reads_zero_inside_and_offset_outside() -> None:
+    """Counts of the spring sensor: 0 within +-deadband, then of |d| - deadband."""
+    db = 0.004
+    p = load_profile('as_built', {'sensors.spring_encoder_deadband_rad': db,
+                                  'sensors.spring_encoder_counts_per_rev': 4096})
+    x = np.zeros(NX)
+    initial_state(p.kernel, x)
+    out = np.zeros(NRAW)
+    cpr = 4096.0
+    for defl in (-0.0039, 0.0, 0.002, 0.0039):
+        x[X_THV] = defl
+        raw_sample(x, np.zeros(NU), p.kernel, 0, 1, out)
+        assert out[1] == 0.0
+    for defl in (0.02, -0.03):
+        x[X_THV] = defl
+        raw_sample(x, np.zeros(NU), p.kernel, 0, 1, out)
+        expect = math.floor((defl - math.copysign(db, defl)) * cpr / (2 * math.pi) + 0.5)
+        assert out[1] == expect
+        assert abs(out[1]) < abs(math.floor(defl * cpr / (2 * math.pi) + 0.5))
+
+
+def test_extra_line_volume_and_gain_error_enter_the_kernel() -> None:
+    base = load_profile('as_built')
+    more = base.with_overrides({'lines.extra_volume_m3': 2e-5})
+    assert more.kernel[K_V_LINE] == pytest.approx(base.line_volume_m3 + 2e-5, rel=1e-12)
+    gain = base.with_overrides({'amplifier.gain_error': 0.8})
+    assert amplifier_command(1.0, 1.0, gain.kernel) == pytest.approx(
+        0.8 * amplifier_command(1.0, 1.0, base.kernel), rel=1e-12)
+
+
+def test_all_off_kernel_is_unchanged_by_the_new_entries() -> None:
+    """The effect forms off: the profile's kernel vector equals one with the new
+    parameters given explicitly at their off values, bit for bit."""
+    base = load_profile('thesis_bench')
+    off = base.with_overrides({'pump.orifice_leakage_fraction': 0.0, 'spring.backlash_rad': 0.0,
+                               'sensors.spring_encoder_deadband_rad': 0.0,
+                               'lines.extra_volume_m3': 0.0, 'amplifier.gain_error': 1.0,
+                               'amplifier.transport_delay_s': 0.0})
+    assert np.array_equal(base.kernel, off.kernel)
+    assert base.kernel[K_V_LINE] == base.line_volume_m3
+
+
+@pytest.mark.parametrize('defl', [0.03, -0.002])
+def test_jacobian_with_backlash_and_orifice_matches_finite_differences(defl: float) -> None:
+    p = load_profile('as_built', {'pump.orifice_leakage_fraction': 0.2,
+                                  'spring.backlash_rad': 0.01})
+    k = p.kernel
+    x = _state(p, 12 * BAR, 6 * BAR)
+    x[X_WP] = 3.0
+    x[X_THV] = defl
+    x[X_THO] = 0.001
+    x[X_WV] = 0.2
+    x[X_WO] = -0.1
+    u = np.zeros(NU)
+    u[U_ICMD] = 2.0
+    u[U_EN] = 1.0
+    f0 = np.zeros(NX)
+    jm = np.zeros((NX, NX))
+    rhs(x, u, k, f0, jm, True)
+    for col in (X_YA, X_YB, X_THV, X_THO):
+        h = 1e-7 * max(1.0, abs(x[col]))
+        xp = x.copy()
+        xp[col] += h
+        xm = x.copy()
+        xm[col] -= h
+        fp = np.zeros(NX)
+        fm = np.zeros(NX)
+        rhs(xp, u, k, fp, np.zeros((NX, NX)), False)
+        rhs(xm, u, k, fm, np.zeros((NX, NX)), False)
+        fd = (fp - fm) / (2 * h)
+        for row in (X_YA, X_YB, X_WV, X_WO):
+            assert jm[row, col] == pytest.approx(fd[row], rel=1e-4, abs=1e-6 * (
+                1.0 + abs(fd[row])))
+
+
+def test_transport_delay_shifts_the_set_point_by_whole_periods() -> None:
+    """amplifier.transport_delay_s = 3 periods: the current of the delayed plant is the
+    undelayed one three periods later, in step and in batch mode alike."""
+    from sea_plant_sim.plant import Plant
+
+    base = load_profile('as_built')
+    late = base.with_overrides({'amplifier.transport_delay_s': 3e-3})
+    sp = np.zeros(40)
+    sp[5:] = 1.0
+    _, t0 = Plant(base).run(sp)
+    _, t1 = Plant(late).run(sp)
+    assert np.array_equal(t1[3:, 0], t0[:-3, 0])
+    stepped = Plant(late)
+    cur = []
+    for v in sp:
+        stepped.step(float(v), True)
+        cur.append(stepped.truth_vector()[0])
+    assert np.array_equal(np.array(cur), t1[:, 0])
