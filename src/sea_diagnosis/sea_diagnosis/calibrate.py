@@ -1,0 +1,540 @@
+"""Calibration: a joint grey-box fit of a broad parameter set on the lab's healthy runs.
+
+A diagnosis names what changed between a model and the bench.  Against the design
+model (``as_built``) a real bench never matches: its friction law, leakage law and air
+differ in form, and that form gap stays in every later diagnosis.  The workflow is
+therefore *calibrate, then diagnose*: the healthy bench's reference runs fix a
+calibrated profile once; later runs are diagnosed against it, so the diagnosis names
+what changed since the calibration (``docs/diagnosis.md``).
+
+:func:`calibrate` fits the parameters of :func:`default_parameters` (friction level and
+Stribeck velocity per side, pump mechanical efficiency, laminar and turbulent leakage,
+air fraction and polytropic index, extra line volume (hose compliance), spring
+stiffness, amplifier gain error and current-loop bandwidth) *jointly* on every given
+run, after a scan of the set-point delay in whole control periods:
+
+* objective: the mean over runs of the weighted, normalised, band-limited squared
+  residual of :mod:`.compare` (the diagnosis's own objective), as a residual vector;
+* search: bounded trust-region least squares (``scipy.optimize.least_squares``,
+  ``trf``) in each parameter's unit coordinate (linear or logarithmic), with a
+  forward-difference Jacobian computed in parallel over runs and columns;
+* uncertainty: with ``-2 ln L = sum_b n_b ln J_b`` (``n_b`` effective samples of run
+  ``b``'s fitted residual, :func:`.compare.effective_samples`), the Gauss-Newton
+  covariance ``C_u = (sum_b n_b / J_b  A_b^T A_b)^-1`` (``A_b`` the Jacobian of run
+  ``b``'s residual), one sigma mapped back to the parameter's unit (an interval,
+  asymmetric on a log scale); a parameter the runs do not determine (singular
+  direction) gets no interval and is reported as such;
+* a value on a bound is flagged ``at_bound``: the true value may lie beyond it.
+
+The result, :class:`CalibratedProfile`, writes a profile YAML (``base`` + the fitted
+overrides + a ``calibration`` section with provenance, estimates and the gap left) that
+:func:`sea_plant_sim.params.load_profile` reads like any other profile, so it is usable
+as ``--model`` by ``diagnose`` and as the profile of the plant simulator.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from scipy import optimize
+
+from sea_plant_sim.params import PROFILE_DIR, PlantParams, load_profile
+
+from .candidates import ParamDef
+from .compare import (
+    OBJECTIVE_WEIGHTS,
+    BenchReference,
+    analysis_band_hz,
+    band_limit,
+    effective_samples,
+    model_signal,
+)
+from .data import BenchRun, model_for
+from .errors import DiagnosisError
+from .runner import simulate
+
+__all__ = ['CalEstimate', 'CalParam', 'CalibratedProfile', 'calibrate', 'default_parameters']
+
+DECIMATE = 4
+"""Every 4th band-limited residual sample enters the least-squares vector (the analysis
+band, a few tens of Hz, lies far below fs / 8: the decimated residual keeps its content)."""
+FD_STEP_U = 0.02
+"""Forward-difference step of the Jacobian, in the unit coordinate."""
+MAX_DELAY_PERIODS = 4
+_AF = ('actuator.friction.breakaway_nm', 'actuator.friction.coulomb_nm',
+       'actuator.friction.viscous_nm_s_per_rad')
+_PF = ('pump.friction.breakaway_nm', 'pump.friction.coulomb_nm',
+       'pump.friction.viscous_nm_s_per_rad')
+ETA_M = 'pump.mechanical_efficiency'
+"""Pseudo key: pump mechanical efficiency, eta_m = total / volumetric efficiency."""
+
+
+@dataclass(frozen=True)
+class CalParam:
+    """One calibrated parameter.
+
+    ``mode='scale'``: the value is a factor on the base model's values of ``keys``;
+    ``mode='value'``: the value is set on every key (``keys`` may hold the pseudo key
+    :data:`ETA_M`, which sets ``pump.total_efficiency`` = eta_m x eta_v).
+    """
+
+    pdef: ParamDef
+    keys: tuple[str, ...]
+    mode: str = 'value'
+
+    @property
+    def name(self) -> str:
+        return self.pdef.name
+
+    def to_dict(self) -> dict:
+        return {**self.pdef.to_dict(), 'keys': list(self.keys), 'mode': self.mode}
+
+
+def default_parameters(base: PlantParams) -> tuple[CalParam, ...]:
+    """The broad grey-box set, with bounds around ``base`` (see the module docstring)."""
+    eta_v = float(base['pump.volumetric_efficiency'])
+    eta_m = float(base['pump.total_efficiency']) / eta_v
+    v_line = float(base.line_volume_m3)
+    p = ParamDef
+    return (
+        CalParam(p('actuator_friction', 'x', 0.1, 30.0, 'log', 1.0,
+                   'factor on the vane breakaway, Coulomb and viscous friction'), _AF, 'scale'),
+        CalParam(p('actuator_stribeck_velocity', 'x', 0.1, 10.0, 'log', 1.0,
+                   'factor on the vane Stribeck (breakaway) velocity: presliding width'),
+                 ('actuator.friction.breakaway_velocity_rad_s',), 'scale'),
+        CalParam(p('pump_friction', 'x', 0.1, 30.0, 'log', 1.0,
+                   'factor on the pump breakaway, Coulomb and viscous friction'), _PF, 'scale'),
+        CalParam(p('pump_mechanical_efficiency', '-', 0.30, 1.0, 'linear', eta_m,
+                   'pump mechanical efficiency at the nominal point (pressure-dependent '
+                   'friction k_tp |dp|)'), (ETA_M,)),
+        CalParam(p('pump_volumetric_efficiency', '-', 0.30, 0.995, 'linear', eta_v,
+                   'laminar leakage: volumetric efficiency at the nominal point'),
+                 ('pump.volumetric_efficiency',)),
+        CalParam(p('orifice_leakage_fraction', '-', 0.0, 0.30, 'linear', 0.0,
+                   'turbulent (sqrt dp) leakage: share of the nominal flow at the nominal '
+                   'pressure'), ('pump.orifice_leakage_fraction',)),
+        CalParam(p('air_fraction', '-', 1e-5, 0.10, 'log', float(base['fluid.air_fraction']),
+                   'free-air volume fraction at the reference pressure'),
+                 ('fluid.air_fraction',)),
+        CalParam(p('air_polytropic_index', '-', 1.0, 1.4, 'linear',
+                   float(base['fluid.air_polytropic_index']),
+                   'air polytropic index (1 isothermal, 1.4 adiabatic)'),
+                 ('fluid.air_polytropic_index',)),
+        CalParam(p('extra_line_volume_m3', 'm^3', -0.5 * v_line, 2.0 * v_line, 'linear', 0.0,
+                   'hose compliance as an equivalent extra volume per line'),
+                 ('lines.extra_volume_m3',)),
+        CalParam(p('spring_stiffness', 'x', 0.6, 1.4, 'linear', 1.0,
+                   'true spring stiffness / the model\'s'),
+                 ('spring.stiffness_nm_per_rad',), 'scale'),
+        CalParam(p('amplifier_gain_error', '-', 0.7, 1.3, 'linear',
+                   float(base['amplifier.gain_error']),
+                   'true amplifier gain / the datasheet gain'), ('amplifier.gain_error',)),
+        CalParam(p('current_loop_bandwidth_hz', 'Hz', 30.0, 5000.0, 'log',
+                   float(base['amplifier.current_loop_bandwidth_hz']),
+                   'closed current-loop bandwidth (lag 1/(2 pi f))'),
+                 ('amplifier.current_loop_bandwidth_hz',)),
+    )
+
+
+def overrides_for(base: PlantParams, params: Sequence[CalParam], values: Sequence[float]
+                  ) -> dict[str, Any]:
+    """Plant overrides that ``values`` of ``params`` make on top of ``base``."""
+    out: dict[str, Any] = {}
+    eta_m = None
+    for cp, v in zip(params, values):
+        for key in cp.keys:
+            if key == ETA_M:
+                eta_m = float(v)
+            elif cp.mode == 'scale':
+                out[key] = float(base[key]) * float(v)
+            else:
+                out[key] = float(v)
+    if eta_m is not None or 'pump.volumetric_efficiency' in out:
+        eta_v0 = float(base['pump.volumetric_efficiency'])
+        eta_v = float(out.get('pump.volumetric_efficiency', eta_v0))
+        if eta_m is None:
+            eta_m = float(base['pump.total_efficiency']) / eta_v0
+        out['pump.total_efficiency'] = eta_m * eta_v
+    if base['spring.hysteresis_torque_nm'] > 0.0 and 'spring.stiffness_nm_per_rad' in out:
+        ratio = out['spring.stiffness_nm_per_rad'] / float(base['spring.stiffness_nm_per_rad'])
+        out['spring.hysteresis_stiffness_nm_per_rad'] = (
+            float(base['spring.hysteresis_stiffness_nm_per_rad']) * ratio)
+    return out
+
+
+@dataclass(frozen=True)
+class CalEstimate:
+    """A calibrated value with its one-sigma interval (None: not determined by the runs)."""
+
+    name: str
+    unit: str
+    value: float
+    low: float | None
+    high: float | None
+    at_bound: bool
+    lower: float
+    upper: float
+
+    def text(self) -> str:
+        unit = '' if self.unit in ('-', '') else f' {self.unit}'
+        s = f'{self.value:.4g}{unit}'
+        s += (f' (1σ {self.low:.4g} … {self.high:.4g})' if self.low is not None
+              and self.high is not None else ' (not determined by these runs)')
+        if self.at_bound:
+            s += f' AT BOUND [{self.lower:.4g}, {self.upper:.4g}]'
+        return s
+
+    def to_dict(self) -> dict:
+        sigma = (0.5 * (self.high - self.low) if self.low is not None and self.high is not None
+                 else None)
+        return {'name': self.name, 'unit': self.unit, 'value': self.value, 'low': self.low,
+                'high': self.high, 'sigma': sigma, 'at_bound': self.at_bound,
+                'bounds': [self.lower, self.upper]}
+
+
+@dataclass
+class CalibratedProfile:
+    """The result of :func:`calibrate`: the calibrated plant and how it was obtained."""
+
+    model: str
+    base_values: dict[str, Any] | None
+    params: PlantParams
+    overrides: dict[str, Any]
+    estimates: list[CalEstimate]
+    delay_periods: int
+    runs: list[dict]
+    gap_before: dict[str, dict]
+    gap_after: dict[str, dict]
+    f_c_hz: float
+    n_evaluations: int
+    wall_s: float
+    provenance: dict[str, Any] = field(default_factory=dict)
+
+    def estimate(self, name: str) -> CalEstimate:
+        """The estimate of parameter ``name``."""
+        for e in self.estimates:
+            if e.name == name:
+                return e
+        raise DiagnosisError(f'no calibrated parameter {name!r}')
+
+    def calibration_section(self) -> dict[str, Any]:
+        """The ``calibration`` section of the profile YAML (plain types)."""
+        return _plain({
+            **self.provenance, 'model': self.model, 'runs': self.runs,
+            'analysis_band_hz': self.f_c_hz, 'delay_periods': self.delay_periods,
+            'estimates': [e.to_dict() for e in self.estimates],
+            'at_bound': [e.name for e in self.estimates if e.at_bound],
+            'gap_model_vs_healthy_bench': {'before': self.gap_before, 'after': self.gap_after},
+            'n_evaluations': self.n_evaluations, 'wall_s': self.wall_s,
+        })
+
+    def to_yaml_dict(self) -> dict[str, Any]:
+        """The profile: ``base`` (a shipped profile) or the base's values inlined, the
+        fitted overrides, and the ``calibration`` section."""
+        data: dict[str, Any] = {}
+        if self.base_values is None:
+            data['base'] = self.model
+            data.update(_plain(self.overrides))
+        else:
+            data.update(_plain({**self.base_values, **self.overrides}))
+        data['calibration'] = self.calibration_section()
+        return data
+
+    def write(self, path: str | Path) -> Path:
+        """Write the profile YAML to ``path`` (parents created)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        text = ('# Calibrated plant profile written by `calibrate` (docs/diagnosis.md).\n'
+                '# Parameters: the base profile plus the fitted overrides below; the\n'
+                '# calibration section (provenance, uncertainties, gap) sets nothing.\n')
+        text += yaml.safe_dump(self.to_yaml_dict(), sort_keys=False, allow_unicode=True)
+        path.write_text(text, encoding='utf-8')
+        return path
+
+
+def _plain(obj: Any) -> Any:
+    if isinstance(obj, Mapping):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, (np.floating, float)):
+        return float(obj) if math.isfinite(float(obj)) else None
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    return obj
+
+
+# --------------------------------------------------------------------------
+# Worker context (module global: inherited by forked workers)
+# --------------------------------------------------------------------------
+class _Ctx:
+    def __init__(self, runs: Sequence[BenchRun], base: PlantParams, params: Sequence[CalParam],
+                 f_c_hz: float) -> None:
+        self.runs = list(runs)
+        self.base = base
+        self.params = tuple(params)
+        self.f_c_hz = f_c_hz
+        self.names = tuple(OBJECTIVE_WEIGHTS)
+        self.refs = [BenchReference(r, f_c_hz, self.names) for r in runs]
+        self.delay = 0
+        wsum = sum(OBJECTIVE_WEIGHTS.values())
+        self.w = {s: OBJECTIVE_WEIGHTS[s] / wsum for s in self.names}
+
+    def plant(self, u: Sequence[float]) -> PlantParams:
+        values = [cp.pdef.from_unit(x) for cp, x in zip(self.params, u)]
+        over = overrides_for(self.base, self.params, values)
+        over['amplifier.transport_delay_s'] = self.delay * self.runs[0].setup.control_period_s
+        return self.base.with_overrides(over)
+
+    def signals(self, i: int, plant: PlantParams) -> dict[str, np.ndarray]:
+        run = self.runs[i]
+        return simulate(run.setup, model_for(run, plant)).signals
+
+    def residual(self, i: int, sig: Mapping[str, np.ndarray]) -> np.ndarray:
+        """Run ``i``'s weighted residual: its sum of squares is the run's cost."""
+        ref = self.refs[i]
+        n = self.runs[i].setup.n
+        parts = []
+        for s in self.names:
+            m = band_limit(model_signal(sig, s, n), ref.f_c_hz, ref.fs_hz)
+            r = (ref.filtered[s] - m)[::DECIMATE]
+            parts.append(r * math.sqrt(self.w[s] / (ref.var[s] * r.size)))
+        out = np.concatenate(parts)
+        return np.where(np.isfinite(out), out, 1e3)
+
+    def n_eff(self, i: int, sig: Mapping[str, np.ndarray]) -> float:
+        ref = self.refs[i]
+        n = self.runs[i].setup.n
+        vals = [effective_samples(ref.filtered[s] - band_limit(model_signal(sig, s, n),
+                                                               ref.f_c_hz, ref.fs_hz))
+                for s in self.names]
+        return float(np.median(vals))
+
+
+_CTX: _Ctx | None = None
+
+
+def _task(args: tuple[tuple[float, ...], int, int]) -> np.ndarray:
+    u, i, delay = args
+    ctx = _CTX
+    assert ctx is not None
+    ctx.delay = delay
+    try:
+        return ctx.residual(i, ctx.signals(i, ctx.plant(u)))
+    except (ValueError, FloatingPointError, ArithmeticError):
+        n = sum(ctx.refs[i].filtered[s][::DECIMATE].size for s in ctx.names)
+        return np.full(n, 1e3)
+
+
+def _versions() -> dict[str, str]:
+    out = {}
+    for pkg in ('sea_diagnosis', 'sea_plant_sim'):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            out[pkg] = 'unknown'
+    return out
+
+
+def calibrate(runs: Sequence[BenchRun], model: str | Path | PlantParams = 'as_built', *,
+              parameters: Sequence[CalParam] | None = None, jobs: int = 2,
+              f_c_hz: float | None = None, max_nfev: int = 30, fit_delay: bool = True,
+              model_overrides: Mapping[str, Any] | None = None,
+              progress: Callable[[str], None] | None = None) -> CalibratedProfile:
+    """Fit ``parameters`` (default :func:`default_parameters`) jointly on ``runs``.
+
+    Parameters
+    ----------
+    runs
+        The healthy bench's reference runs (:func:`~sea_diagnosis.data.load_bag`).
+    model
+        Plant profile name, profile YAML path or :class:`PlantParams` to start from.
+    parameters
+        The parameters to fit (default the broad set).
+    jobs
+        Worker processes (fork).
+    f_c_hz
+        Upper edge of the analysis band (default as the diagnosis).
+    max_nfev
+        Largest number of least-squares iterations (each one Jacobian).
+    fit_delay
+        Scan the set-point delay 0..4 control periods first.
+    model_overrides
+        Plant overrides on top of ``model``.
+    progress
+        Called with progress lines.
+    """
+    global _CTX
+    from .engine import _Pool  # the diagnosis's fork pool
+
+    t0 = time.perf_counter()
+    say = progress or (lambda msg: None)
+    runs = list(runs)
+    if not runs:
+        raise DiagnosisError('calibrate: no runs given')
+    periods = {round(r.setup.control_period_s, 12) for r in runs}
+    if len(periods) != 1:
+        raise DiagnosisError(f'runs have different control periods: {sorted(periods)}')
+    if isinstance(model, PlantParams):
+        base = model.with_overrides(model_overrides) if model_overrides else model
+        model_name, base_values = base.profile, dict(base.values)
+    else:
+        base = load_profile(model, dict(model_overrides or {}))
+        shipped = (PROFILE_DIR / f'{model}.yaml').is_file() and '/' not in str(model)
+        model_name = str(model)
+        base_values = None if shipped and not model_overrides else dict(base.values)
+    params = tuple(parameters) if parameters is not None else default_parameters(base)
+    f_c = analysis_band_hz(runs, f_c_hz)
+    ctx = _Ctx(runs, base, params, f_c)
+    _CTX = ctx
+    u0 = np.array([cp.pdef.to_unit(min(max(cp.pdef.nominal, cp.pdef.lower), cp.pdef.upper))
+                   for cp in params])
+    nominal = [ctx.signals(i, base) for i in range(len(runs))]
+    for i, sig in enumerate(nominal):
+        ctx.refs[i].anchor(sig)
+    gap_before = _gaps(ctx, nominal)
+    say(f'{len(runs)} runs, {len(params)} parameters, band 0-{f_c:.0f} Hz; model {model_name}: '
+        f'worst excess NRMSE {max(g["overall_excess_nrmse"] for g in gap_before.values()):.3f}')
+    pool = _Pool(jobs)
+    n_eval = [0]
+    cache: dict[bytes, np.ndarray] = {}
+
+    def residuals(points: Sequence[np.ndarray]) -> list[np.ndarray]:
+        todo = [p for p in points if p.tobytes() not in cache]
+        tasks = [(tuple(float(x) for x in p), i, ctx.delay) for p in todo
+                 for i in range(len(runs))]
+        res = pool.map(_task, tasks)
+        n_eval[0] += len(todo)
+        for j, p in enumerate(todo):
+            cache[p.tobytes()] = np.concatenate(res[j * len(runs):(j + 1) * len(runs)])
+        return [cache[p.tobytes()] for p in points]
+
+    try:
+        if fit_delay:
+            best = None
+            for d in range(MAX_DELAY_PERIODS + 1):
+                ctx.delay = d
+                cache.clear()
+                cost = float(np.sum(residuals([u0])[0] ** 2))
+                say(f'delay {d} period(s): cost {cost:.4g}')
+                if best is None or cost < best[0] - 1e-9:
+                    best = (cost, d)
+            ctx.delay = best[1]
+            cache.clear()
+
+        def fun(u: np.ndarray) -> np.ndarray:
+            return residuals([np.clip(u, 0.0, 1.0)])[0]
+
+        def jac(u: np.ndarray) -> np.ndarray:
+            u = np.clip(u, 0.0, 1.0)
+            steps = [FD_STEP_U if u[j] + FD_STEP_U <= 1.0 else -FD_STEP_U
+                     for j in range(u.size)]
+            pts = [u]
+            for j, h in enumerate(steps):
+                p = u.copy()
+                p[j] += h
+                pts.append(p)
+            res = residuals(pts)
+            cols = [(res[j + 1] - res[0]) / steps[j] for j in range(u.size)]
+            return np.stack(cols, axis=1)
+
+        it = [0]
+
+        def fun_logged(u: np.ndarray) -> np.ndarray:
+            r = fun(u)
+            it[0] += 1
+            say(f'iteration {it[0]}: cost {float(np.sum(r ** 2)):.4g} '
+                f'({n_eval[0]} model evaluations)')
+            return r
+
+        sol = optimize.least_squares(fun_logged, u0, jac=jac, bounds=(0.0, 1.0), method='trf',
+                                     x_scale=1.0, max_nfev=max_nfev, xtol=1e-3, ftol=1e-3,
+                                     diff_step=None)
+        u_best = np.clip(sol.x, 0.0, 1.0)
+        a_full = jac(u_best)
+    finally:
+        pool.close()
+    plant = ctx.plant(u_best)
+    final = [ctx.signals(i, plant) for i in range(len(runs))]
+    gap_after = _gaps(ctx, final)
+    estimates = _estimates(ctx, u_best, a_full, final)
+    values = [e.value for e in estimates]
+    overrides = overrides_for(base, params, values)
+    if ctx.delay:
+        overrides['amplifier.transport_delay_s'] = ctx.delay * runs[0].setup.control_period_s
+    run_info = [{'label': r.label, 'experiment': r.experiment, 'source': Path(r.source).name
+                 if r.source != 'memory' else 'memory', 'duration_s': float(r.t_s[-1])}
+                for r in runs]
+    provenance = {'date_utc': _dt.datetime.now(_dt.timezone.utc).isoformat(timespec='seconds'),
+                  'software': _versions(), 'method': 'joint least squares (trf), '
+                  'Gauss-Newton uncertainty; sea_diagnosis.calibrate'}
+    wall = time.perf_counter() - t0
+    say(f'done: worst excess NRMSE '
+        f'{max(g["overall_excess_nrmse"] for g in gap_after.values()):.3f} '
+        f'({n_eval[0]} model evaluations, {wall:.0f} s)')
+    return CalibratedProfile(model_name, base_values, base.with_overrides(overrides), overrides,
+                             estimates, ctx.delay, run_info, gap_before, gap_after, f_c,
+                             n_eval[0], wall, provenance)
+
+
+def _gaps(ctx: _Ctx, sims: Sequence[Mapping[str, np.ndarray]]) -> dict[str, dict]:
+    out = {}
+    for i, sig in enumerate(sims):
+        comp = ctx.refs[i].compare(sig, OBJECTIVE_WEIGHTS)
+        out[ctx.runs[i].label] = {
+            'overall_excess_nrmse': math.sqrt(comp.excess_cost),
+            'load_cell_excess_nrmse': comp.gaps['load_cell_torque_nm'].excess_nrmse,
+            'signals_excess_nrmse': {s: g.excess_nrmse for s, g in comp.gaps.items()}}
+    return out
+
+
+def _estimates(ctx: _Ctx, u: np.ndarray, a_full: np.ndarray,
+               sims: Sequence[Mapping[str, np.ndarray]]) -> list[CalEstimate]:
+    """Values and one-sigma intervals from the Gauss-Newton covariance (module docstring)."""
+    sizes = [ctx.residual(i, s).size for i, s in enumerate(sims)]
+    info = np.zeros((u.size, u.size))
+    start = 0
+    for i, sig in enumerate(sims):
+        r = ctx.residual(i, sig)
+        a = a_full[start:start + sizes[i]]
+        start += sizes[i]
+        cost = max(float(np.sum(r ** 2)), 1e-30)
+        info += ctx.n_eff(i, sig) / cost * (a.T @ a)
+    # determined directions only: eigenvalues above 1e-9 of the largest
+    w, v = np.linalg.eigh(info)
+    keep = w > 1e-9 * max(float(np.max(w)), 1e-300)
+    cov = (v[:, keep] / w[keep]) @ v[:, keep].T
+    undetermined = np.abs(v[:, ~keep]).max(axis=1) > 0.3 if np.any(~keep) else np.zeros(
+        u.size, bool)
+    out = []
+    for j, cp in enumerate(ctx.params):
+        d = cp.pdef
+        val = d.from_unit(u[j])
+        at_bound = u[j] <= 1e-3 or u[j] >= 1.0 - 1e-3
+        s = math.sqrt(max(cov[j, j], 0.0))
+        if undetermined[j] or s >= 1.0:
+            lo = hi = None
+        else:
+            lo, hi = _from_unit_open(d, u[j] - s), _from_unit_open(d, u[j] + s)
+        out.append(CalEstimate(d.name, d.unit, float(val), lo, hi, bool(at_bound),
+                               d.lower, d.upper))
+    return out
+
+
+def _from_unit_open(d: ParamDef, u: float) -> float:
+    """:meth:`ParamDef.from_unit` without the clip to the bounds (an interval may reach past
+    a bound)."""
+    if d.scale == 'log':
+        return math.exp(math.log(d.lower) + u * (math.log(d.upper) - math.log(d.lower)))
+    return d.lower + u * (d.upper - d.lower)
