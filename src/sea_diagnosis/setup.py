@@ -20,6 +20,7 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
+            'calibrate = sea_diagnosis.cli.calibrate:main',
             'diagnose = sea_diagnosis.cli.diagnose:main',
             'diagnose_validation = sea_diagnosis.cli.diagnose_validation:main',
         ],
