@@ -30,6 +30,8 @@ QUICK = {
     'swing_torque_tracking': {'repetitions': 3},
     'zero_impedance': {'duration_s': 10.0},
     'multisine': {'periods': 3},
+    'pressure_step_hold': {},
+    'slow_triangle': {},
 }
 
 # the largest rate of change of each signal (N·m/s) that its ramps and sines allow
@@ -45,7 +47,7 @@ def test_registry_names():
     assert set(experiment_names()) == {
         'spring_calibration', 'open_loop_sines', 'large_force_bandwidth',
         'small_force_bandwidth', 'stance_torque_tracking', 'swing_torque_tracking',
-        'zero_impedance', 'multisine'}
+        'zero_impedance', 'multisine', 'pressure_step_hold', 'slow_triangle'}
     with pytest.raises(UnknownExperimentError, match='unknown experiment'):
         build_plan('bucket_test')
 

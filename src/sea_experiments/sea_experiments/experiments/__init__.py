@@ -19,7 +19,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from . import calibration, gait, multisine, sine_sweeps, zero_impedance
+from . import calibration, gait, multisine, separating, sine_sweeps, zero_impedance
 from .definition import ExperimentDefinition
 from .errors import ExperimentParameterError, PlanMismatchError
 from .params import PEAK_TORQUE_NM, ParamSpec, resolve_params
@@ -54,6 +54,8 @@ EXPERIMENTS: dict[str, ExperimentDefinition] = {
         gait.SWING_DEFINITION,
         zero_impedance.DEFINITION,
         multisine.DEFINITION,
+        separating.STEP_HOLD_DEFINITION,
+        separating.TRIANGLE_DEFINITION,
     )
 }
 """Registry: experiment name → definition (parameters and builder)."""
