@@ -24,6 +24,14 @@ sensor_resolution      spring torque per count (N·m)         1e-4-5        log
 transport_delay        set-point delay (ms)                    0-40        whole periods
 pump_displacement      x pump displacement D_p (-)             0.3-3.3     log
 actuator_displacement  x vane displacement D_a (-)             0.3-3.3     log
+orifice_leakage        sqrt(dp) leak share of nominal flow    0.003-0.5    log
+hose_compliance        extra volume per line (x V_line)       0.02-3       log
+spring_backlash        total play of the coupling (rad)       2e-4-0.05    log
+sensor_deadband        rotation-sensor dead band (rad)        2e-4-0.05    log
+amplifier_gain         true / datasheet amplifier gain (-)    0.5-1.5      linear
+current_loop_lag       current-loop bandwidth (Hz)            5-3000       log
+pump_mechanical_eff.   pump mechanical efficiency (-)         0.3-0.995    linear
+friction_stribeck      x vane Stribeck velocity (-)           0.1-10       log
 =====================  =====================================  ===========  ======
 
 Choices (documented in ``docs/diagnosis.md``): the leakage candidate keeps the pump's
@@ -286,6 +294,48 @@ def _act_disp(base: PlantParams, v: Sequence[float], ctx: CandidateContext
     return _scale(base, ('actuator.displacement_m3_per_rad',), v[0]), 0
 
 
+def _orifice(base: PlantParams, v: Sequence[float], ctx: CandidateContext
+             ) -> tuple[dict[str, Any], int]:
+    return {'pump.orifice_leakage_fraction': v[0]}, 0
+
+
+def _hose(base: PlantParams, v: Sequence[float], ctx: CandidateContext
+          ) -> tuple[dict[str, Any], int]:
+    return {'lines.extra_volume_m3': base['lines.extra_volume_m3']
+            + v[0] * base.line_volume_m3}, 0
+
+
+def _backlash(base: PlantParams, v: Sequence[float], ctx: CandidateContext
+              ) -> tuple[dict[str, Any], int]:
+    return {'spring.backlash_rad': v[0]}, 0
+
+
+def _deadband(base: PlantParams, v: Sequence[float], ctx: CandidateContext
+              ) -> tuple[dict[str, Any], int]:
+    return {'sensors.spring_encoder_deadband_rad': v[0]}, 0
+
+
+def _gain(base: PlantParams, v: Sequence[float], ctx: CandidateContext
+          ) -> tuple[dict[str, Any], int]:
+    return {'amplifier.gain_error': base['amplifier.gain_error'] * v[0]}, 0
+
+
+def _current_lag(base: PlantParams, v: Sequence[float], ctx: CandidateContext
+                 ) -> tuple[dict[str, Any], int]:
+    return {'amplifier.current_loop_bandwidth_hz': v[0]}, 0
+
+
+def _mech_eff(base: PlantParams, v: Sequence[float], ctx: CandidateContext
+              ) -> tuple[dict[str, Any], int]:
+    return {'pump.total_efficiency': v[0] * base['pump.volumetric_efficiency']}, 0
+
+
+def _stribeck(base: PlantParams, v: Sequence[float], ctx: CandidateContext
+              ) -> tuple[dict[str, Any], int]:
+    key = 'actuator.friction.breakaway_velocity_rad_s'
+    return {key: base[key] * v[0]}, 0
+
+
 CANDIDATES: dict[str, Candidate] = {c.name: c for c in (
     Candidate('pump_leakage', 'pump leakage', 'effect',
               (ParamDef('volumetric_efficiency', '-', 0.30, 0.99, 'linear', float('nan'),
@@ -345,6 +395,48 @@ CANDIDATES: dict[str, Candidate] = {c.name: c for c in (
                         'bench vane displacement / the model\'s'),),
               _act_disp, 'another vane actuator: torque per pressure and flow per radian '
               'change (static open-loop gain ~ D_a/D_p, reflected inertia ~ (D_a/D_p)^2)'),
+    # ---- effect forms beyond the laws above (issue 11.2)
+    Candidate('orifice_leakage', 'turbulent (orifice) leakage', 'effect',
+              (ParamDef('orifice_leakage_fraction', '-', 0.003, 0.5, 'log', 0.0,
+                        'share of the nominal flow lost through a sqrt(dp) orifice at the '
+                        'nominal pressure'),),
+              _orifice, 'leakage through a worn gap or orifice, q ~ sqrt(dp): relatively '
+              'more loss at low pressure than a laminar leak of the same nominal loss'),
+    Candidate('hose_compliance', 'line/hose compliance', 'effect',
+              (ParamDef('extra_volume_ratio', 'x V_line', 0.02, 3.0, 'log', 0.0,
+                        'hose-wall compliance as extra liquid volume per line, in line volumes'),),
+              _hose, 'elastic hoses: a softer hydraulic column at every pressure (unlike air, '
+              'which softens most at low pressure)'),
+    Candidate('spring_backlash', 'spring-coupling backlash', 'effect',
+              (ParamDef('backlash_rad', 'rad', 2e-4, 0.05, 'log', 0.0,
+                        'total play of the spring coupling'),),
+              _backlash, 'play in the spring coupling: no torque within +-play/2 of zero '
+              'deflection (a flat through zero, harmonics at small torques)'),
+    Candidate('sensor_deadband', 'rotation-sensor dead band', 'effect',
+              (ParamDef('deadband_rad', 'rad', 2e-4, 0.05, 'log', 0.0,
+                        'dead band of the spring rotation sensor (reads 0 within +-band)'),),
+              _deadband, 'spring rotation sensor with a dead band: the spring-torque reading '
+              'is flat near zero while the load cell moves'),
+    Candidate('amplifier_gain', 'amplifier gain error', 'effect',
+              (ParamDef('gain_error', 'x', 0.5, 1.5, 'linear', 1.0,
+                        'true amplifier gain / the datasheet gain'),),
+              _gain, 'amplifier transconductance off its datasheet value: current (and all '
+              'downstream) scaled in open loop'),
+    Candidate('current_loop_lag', 'current-loop lag', 'effect',
+              (ParamDef('current_loop_bandwidth_hz', 'Hz', 5.0, 3000.0, 'log', float('nan'),
+                        'closed current-loop bandwidth'),),
+              _current_lag, 'a slow current loop: phase lag of the current behind the command, '
+              'growing with frequency'),
+    Candidate('pump_mechanical_efficiency', 'pump mechanical efficiency', 'effect',
+              (ParamDef('mechanical_efficiency', '-', 0.3, 0.995, 'linear', float('nan'),
+                        'pump mechanical efficiency at the nominal point'),),
+              _mech_eff, 'pressure-dependent pump friction k_tp |dp| (torque lost in '
+              'proportion to the load), apart from the Coulomb level'),
+    Candidate('friction_stribeck', 'vane friction Stribeck velocity', 'effect',
+              (ParamDef('scale', 'x', 0.1, 10.0, 'log', 1.0,
+                        'factor on the vane Stribeck (breakaway) velocity'),),
+              _stribeck, 'vane friction whose breakaway hump is wider or narrower in speed '
+              '(presliding freedom): the low-speed loss at small amplitudes'),
 )}
 """The candidate library by name."""
 
@@ -377,6 +469,16 @@ def nominal_values(candidate: Candidate, base: PlantParams, ctx: CandidateContex
         return (float(base['spring.softening_per_rad']),)
     if candidate.name == 'spring_hysteresis':
         return (float(base['spring.hysteresis_torque_nm']),)
+    if candidate.name == 'current_loop_lag':
+        return (float(base['amplifier.current_loop_bandwidth_hz']),)
+    if candidate.name == 'pump_mechanical_efficiency':
+        return (float(base['pump.total_efficiency'] / base['pump.volumetric_efficiency']),)
+    if candidate.name == 'orifice_leakage':
+        return (float(base['pump.orifice_leakage_fraction']),)
+    if candidate.name == 'spring_backlash':
+        return (float(base['spring.backlash_rad']),)
+    if candidate.name == 'sensor_deadband':
+        return (float(base['sensors.spring_encoder_deadband_rad']),)
     if candidate.name == 'sensor_resolution':
         counts = float(base['sensors.spring_encoder_counts_per_rev'])
         return (2.0 * math.pi * ctx.spring_calibration_nm_per_rad / counts,)

@@ -47,9 +47,11 @@ from typing import Any
 
 import numpy as np
 
-from sea_plant_sim.params import PlantParams, load_profile
+from sea_msgs_py.params import ParameterError
+from sea_plant_sim.params import PlantParams, load_profile, profile_calibration
 
 from . import candidates as cand_lib
+from .ambiguity import separating_experiments
 from .candidates import Model, build_model, get_candidate
 from .compare import (
     CHAIN,
@@ -66,7 +68,8 @@ from .lines import LineSummary, compare_lines, run_lines, summarize
 from .locate import RunLocation, locate_run, residual_band
 from .runner import simulate
 
-__all__ = ['CandidateFit', 'Diagnosis', 'DiagnosisOptions', 'diagnose', 'split_runs']
+__all__ = ['AMBIGUOUS', 'CandidateFit', 'Diagnosis', 'DiagnosisOptions', 'diagnose',
+           'split_runs']
 
 SIGNALS = [c[0] for c in CHAIN]
 COMPONENT_STAGE = cand_lib.COMPONENTS + ('spring_stiffness',)
@@ -77,6 +80,10 @@ NO_GAP = 'no_significant_gap'
 EXPLAINED = 'explained'
 PARTIAL = 'partially_explained'
 UNEXPLAINED = 'unexplained'
+AMBIGUOUS = 'ambiguous'
+AMBIGUITY_GAIN = 0.10
+"""Two candidates explain a residual 'about equally' when their held-out gap removed
+differs by less than this (NRMSE scale) and their BIC by less than ``bic_threshold``."""
 
 
 @dataclass(frozen=True)
@@ -94,6 +101,7 @@ class DiagnosisOptions:
     grid_points: int = 11
     refit: bool = True
     components_first: bool = False
+    ambiguity: bool = True
     progress: Callable[[str], None] | None = None
 
     def __post_init__(self) -> None:
@@ -208,6 +216,8 @@ class Diagnosis:
     gap_after: dict
     wall_s: float
     signals: dict[str, dict[str, np.ndarray]] = field(default_factory=dict, repr=False)
+    ambiguity: list[dict] = field(default_factory=list)
+    calibration: dict | None = None
 
     def selected_names(self) -> list[str]:
         return [s['name'] for s in self.selected]
@@ -225,7 +235,32 @@ class Diagnosis:
             'final': self.final.to_dict() if self.final is not None else None,
             'final_locations': [loc.to_dict() for loc in self.final_locations],
             'residual': self.residual, 'wall_s': self.wall_s,
+            'ambiguity': self.ambiguity, 'calibration': self.calibration,
+            'gaps_apart': self.gaps_apart(),
         }
+
+    def gaps_apart(self) -> dict:
+        """The gap 'model vs healthy bench' (left after the calibration, from the
+        profile's calibration section; None for an uncalibrated model) and 'healthy bench
+        vs today' (this diagnosis: the calibrated model against these runs)."""
+        model_vs_healthy = None
+        if self.calibration:
+            gap = self.calibration.get('gap_model_vs_healthy_bench') or {}
+            after = gap.get('after') or {}
+            before = gap.get('before') or {}
+            model_vs_healthy = {
+                'base_model': self.calibration.get('model'),
+                'before_calibration_worst_excess_nrmse': max(
+                    (g['overall_excess_nrmse'] for g in before.values()), default=None),
+                'after_calibration_worst_excess_nrmse': max(
+                    (g['overall_excess_nrmse'] for g in after.values()), default=None),
+                'calibrated_on': [r.get('source') for r in self.calibration.get('runs', [])],
+                'date_utc': self.calibration.get('date_utc')}
+        return {'model_vs_healthy_bench': model_vs_healthy,
+                'healthy_bench_vs_today': {
+                    'nominal': self.gap_before.get('held_out', {}).get('overall_excess_nrmse'),
+                    'after_diagnosis': self.gap_after.get('held_out', {}).get(
+                        'overall_excess_nrmse')}}
 
 
 # --------------------------------------------------------------------------
@@ -506,8 +541,14 @@ def diagnose(runs: Sequence[BenchRun], model: str | Path | PlantParams, *,
                  'role': 'training' if i in tr and i not in held else
                  ('held_out' if i in held and i not in tr else 'training + held_out'),
                  'n_eff': ctx.n_eff[i]} for i, r in enumerate(runs)]
-    base = dict(model=str(model_name), runs=run_info, train=tr_lab, held=held_lab,
-                in_sample=in_sample, f_c_hz=f_c, options=_options_dict(opts),
+    calibration = None
+    if isinstance(model, (str, Path)):
+        try:
+            calibration = profile_calibration(model)
+        except (OSError, ValueError, ParameterError):
+            calibration = None
+    base = dict(model=str(model_name), calibration=calibration, runs=run_info, train=tr_lab,
+                held=held_lab, in_sample=in_sample, f_c_hz=f_c, options=_options_dict(opts),
                 nominal=nominal_eval, nominal_locations=nominal_locs)
     signals: dict[str, dict[str, np.ndarray]] = {}
     if keep_signals:
@@ -544,6 +585,8 @@ def diagnose(runs: Sequence[BenchRun], model: str | Path | PlantParams, *,
         else:
             terms, ranking, steps, latest = _forward_selection(
                 pool, ctx, opts, nominal_eval, say, list(opts.candidates), [], opts.max_terms)
+        ambiguity = (_ambiguity(pool, ctx, opts, terms, ranking, say)
+                     if opts.ambiguity and terms else [])
     finally:
         pool.close()
 
@@ -566,12 +609,13 @@ def diagnose(runs: Sequence[BenchRun], model: str | Path | PlantParams, *,
         for i, r in enumerate(runs):
             signals[r.label]['corrected'] = ctx.simulate(i, final_model)
     verdict, summary = _verdict(opts, nominal_eval, final_eval, held_lab, tr_lab, selected,
-                                residual, in_sample)
+                                residual, in_sample, ambiguity)
     say(summary)
     return Diagnosis(verdict, summary, ranking=ranking, steps=steps, selected=selected,
                      final=final_eval, final_locations=final_locs, residual=residual,
                      gap_before=gap_before, gap_after=gap_after,
-                     wall_s=time.perf_counter() - t_start, signals=signals, **base)
+                     wall_s=time.perf_counter() - t_start, signals=signals,
+                     ambiguity=ambiguity, **base)
 
 
 Terms = list[tuple[str, tuple[float, ...]]]
@@ -807,13 +851,65 @@ def _selected_terms(ctx: _Context, terms: Sequence[tuple[str, tuple[float, ...]]
         out.append({'name': name, 'kind': get_candidate(name).kind,
                     'title': get_candidate(name).title, 'values': list(values),
                     'estimates': [e.to_dict() for e in estimates],
-                    'estimate_text': ', '.join(e.text() for e in estimates),
+                    'estimate_text': ', '.join(e.text() + (' AT BOUND' if e.at_bound else '')
+                                               for e in estimates),
+                    'at_bound': any(e.at_bound for e in estimates),
                     'plant_changes': cand_lib.describe_values(name, values, before,
                                                               ctx.cand_ctx),
                     'gap_after_held_out': ev.headline(held_lab),
                     'gap_without_held_out': without.headline(held_lab),
                     'gap_after_training': ev.headline(ctx.labels(ctx.train)),
                     'step': k + 1})
+    return out
+
+
+def _ambiguity(pool: _Pool, ctx: _Context, opts: DiagnosisOptions, terms: Terms,
+               ranking: Sequence[CandidateFit], say: Callable[[str], None]) -> list[dict]:
+    """Candidates that explain a selected term's residual about equally (module docstring
+    of :mod:`.ambiguity`): fitted in the term's place with the other terms kept, each
+    within ``bic_threshold`` of the final BIC and within :data:`AMBIGUITY_GAIN` of its
+    held-out gap removed."""
+    held_lab = ctx.labels(ctx.held)
+    chosen = {n for n, _ in terms}
+    plausible = [f.name for f in sorted(ranking, key=lambda f: f.delta_bic)
+                 if f.delta_bic < 0.0 and f.name not in chosen][:6]
+    if not plausible:
+        return []
+    bic_final = _bic(ctx, terms)
+    held_final = ctx.evaluate(build_model(ctx.nominal, terms, ctx.cand_ctx), ctx.held,
+                              lines=False).excess(held_lab)
+    controller = {}
+    for r in ctx.runs:
+        if r.setup.closed_loop:
+            controller = {k: r.setup.controller[k] for k in ('law', 'kp', 'kd_s', 'ki_per_s')
+                          if k in r.setup.controller}
+            break
+    out = []
+    for i, (name, _) in enumerate(terms):
+        others = tuple(terms[:i] + terms[i + 1:])
+        base_held = ctx.evaluate(build_model(ctx.nominal, list(others), ctx.cand_ctx),
+                                 ctx.held, lines=False).excess(held_lab)
+        removed_final = _removed(base_held, held_final)
+        if not others:
+            fits = [f for f in ranking if f.name in plausible]
+        else:
+            say(f'ambiguity: {len(plausible)} candidate(s) in the place of {name}')
+            fits = pool.map(_fit_task, [(n, others, i) for n in plausible])
+        rivals = []
+        for f in fits:
+            removed = _removed(base_held, f.held.excess(held_lab))
+            if (f.bic - bic_final < opts.bic_threshold and removed >= opts.min_step_gain
+                    and removed >= removed_final - AMBIGUITY_GAIN):
+                rivals.append({'name': f.name, 'delta_bic_vs_selected': f.bic - bic_final,
+                               'held_gap_removed': removed,
+                               'estimate_text': ', '.join(e.text() for e in f.estimates),
+                               'at_bound': any(e.at_bound for e in f.estimates)})
+        if rivals:
+            members = [name] + [r['name'] for r in rivals]
+            say(f'ambiguity: {", ".join(members)} explain the residual about equally')
+            out.append({'term': name, 'members': members, 'held_gap_removed': removed_final,
+                        'rivals': rivals,
+                        'experiments': separating_experiments(members, controller)})
     return out
 
 
@@ -824,7 +920,8 @@ def _worst_signal(comp: RunComparison) -> str:
 
 def _verdict(opts: DiagnosisOptions, nominal: Evaluation, final: Evaluation,
              held: Sequence[str], train: Sequence[str], selected: Sequence[dict],
-             residual: Sequence[dict], in_sample: bool) -> tuple[str, str]:
+             residual: Sequence[dict], in_sample: bool,
+             ambiguity: Sequence[dict] = ()) -> tuple[str, str]:
     judge = list(held)
     before = nominal.overall_excess_nrmse(judge)
     after = final.overall_excess_nrmse(judge)
@@ -838,8 +935,24 @@ def _verdict(opts: DiagnosisOptions, nominal: Evaluation, final: Evaluation,
             f'load-cell residual concentrated at {_band_text(worst)}.')
     names = ' + '.join(s['name'] for s in selected)
     small_enough = after <= opts.gap_tol or after <= (1.0 - opts.explained_fraction) * before
+    bounded = [s for s in selected if s.get('at_bound')]
+    bound_text = (' Fitted at a bound (the true value may lie beyond it; not counted as '
+                  'explained): ' + '; '.join(f'{s["name"]} {s["estimate_text"]}'
+                                             for s in bounded) + '.') if bounded else ''
+    amb_text = ''
+    if ambiguity:
+        amb_text = ' Ambiguous: ' + '; '.join(
+            '{' + ', '.join(a['members']) + '} explain the same residual about equally'
+            + (f' (separate with {a["experiments"][0]["experiment"]})' if a['experiments']
+               else '') for a in ambiguity) + '.'
     if small_enough and after_all <= max(opts.gap_tol, (1.0 - opts.explained_fraction)
                                          * nominal.overall_excess_nrmse(list(held) + list(train))):
+        if bounded:
+            return PARTIAL, (f'Partially explained by {names}: {where} gap {before:.3f} -> '
+                             f'{after:.3f}.' + bound_text + amb_text)
+        if ambiguity:
+            return AMBIGUOUS, (f'The {where} gap {before:.3f} -> {after:.3f} is explained, '
+                               'but not by one name.' + amb_text)
         return EXPLAINED, (
             f'Explained by {names}: {where} gap (excess NRMSE of all compared signals, worst '
             f'run) {before:.3f} -> {after:.3f}.')
@@ -849,7 +962,7 @@ def _verdict(opts: DiagnosisOptions, nominal: Evaluation, final: Evaluation,
         f'{before:.3f} -> {after:.3f}, but a '
         f'significant gap remains (largest on {worst["worst_signal"]} of {worst["label"]}, '
         f'load-cell residual at {_band_text(worst)}): an effect outside the library, or a '
-        'candidate whose form differs from the bench.')
+        'candidate whose form differs from the bench.' + bound_text + amb_text)
 
 
 def _band_text(res: Mapping[str, Any]) -> str:

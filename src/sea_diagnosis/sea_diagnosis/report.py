@@ -31,7 +31,7 @@ from sea_analysis.report import markdown_table, to_jsonable
 from .candidates import get_candidate
 from .compare import CHAIN, PRIMARY
 from .data import BenchRun
-from .engine import EXPLAINED, NO_GAP, PARTIAL, UNEXPLAINED, Diagnosis
+from .engine import AMBIGUOUS, EXPLAINED, NO_GAP, PARTIAL, UNEXPLAINED, Diagnosis
 from .lines import Line, run_lines
 
 __all__ = ['write_diagnosis_report', 'diagnosis_markdown']
@@ -41,6 +41,7 @@ _VERDICT_TEXT = {
     EXPLAINED: 'gap explained',
     PARTIAL: 'gap partly explained — a significant residual remains',
     UNEXPLAINED: 'gap not explained by any candidate',
+    AMBIGUOUS: 'gap explained, but candidates tie: an ambiguity set, not one name',
 }
 
 
@@ -78,6 +79,49 @@ def diagnosis_markdown(dg: Diagnosis, figures: Sequence[str] = ()) -> str:
                      f'Model: `{dg.model}`. Analysis band 0–{dg.f_c_hz:.0f} Hz (bench and model '
                      f'low-passed alike); gap tolerance {dg.options["gap_tol"]} excess NRMSE. '
                      f'Time {dg.wall_s:.0f} s.', '']
+    apart = dg.gaps_apart()
+    mvh = apart['model_vs_healthy_bench']
+    hvt = apart['healthy_bench_vs_today']
+    md += ['## Two gaps, apart', '']
+    if mvh is None:
+        md += ['The model is not a calibrated profile: the gap below mixes **model vs healthy '
+               'bench** (form and parameter differences the bench always had) with **healthy '
+               'bench vs today** (what changed). Calibrate on healthy reference runs first '
+               '(`calibrate`, docs/diagnosis.md) to tell them apart.', '']
+    else:
+        md += [markdown_table(
+            ['gap', 'worst excess NRMSE', 'note'],
+            [['model vs healthy bench, before calibration',
+              _f(mvh['before_calibration_worst_excess_nrmse'], '.3f'),
+              f'base model `{mvh["base_model"]}`'],
+             ['model vs healthy bench, left after calibration',
+              _f(mvh['after_calibration_worst_excess_nrmse'], '.3f'),
+              f'calibrated {mvh["date_utc"]} on {", ".join(map(str, mvh["calibrated_on"]))}'],
+             ['healthy bench vs today (held-out, this diagnosis)', _f(hvt['nominal'], '.3f'),
+              'what changed since the calibration'],
+             ['healthy bench vs today, after the selected terms',
+              _f(hvt['after_diagnosis'], '.3f'), '']]), '']
+    if dg.ambiguity:
+        md += ['## Ambiguity', '',
+               'These candidates explain the same held-out residual about equally (BIC within '
+               f'{dg.options["bic_threshold"]:g}, held-out gap removed within 10 points): the '
+               'runs cannot tell them apart, so no single one is named.', '']
+        for a in dg.ambiguity:
+            md += [f'- **{{{", ".join(a["members"])}}}** (selected term {a["term"]}, '
+                   f'{_pct(a["held_gap_removed"])} of its held-out gap removed); rivals: '
+                   + '; '.join(f'{r["name"]} {r["estimate_text"]} (ΔBIC '
+                               f'{r["delta_bic_vs_selected"]:+.1f}, {_pct(r["held_gap_removed"])})'
+                               for r in a['rivals'])]
+            for e in a['experiments']:
+                md += [f'  - separating experiment **{e["experiment"]}** '
+                       f'({", ".join(e["separates"])}): {e["why"]}. Run: `{e["command"]}` '
+                       f'with parameters {e["params"]}.']
+        md += ['']
+    bounded = [s for s in dg.selected if s.get('at_bound')]
+    if bounded:
+        md += ['> Fitted at a bound, **not counted as explained** (the true value may lie '
+               'beyond the bound, or the form differs): ' + '; '.join(
+                   f'{s["name"]} {s["estimate_text"]}' for s in bounded), '']
     if dg.in_sample:
         md += ['> Only one run (or every run fitted): the ranking is **in-sample** '
                '(information criterion only); give more runs to hold some out.', '']
@@ -214,7 +258,7 @@ def diagnosis_markdown(dg: Diagnosis, figures: Sequence[str] = ()) -> str:
             md += [f'**{label}**', '', markdown_table(
                 ['figure', 'nominal', 'corrected'],
                 _headline_rows(dg.gap_before[part], dg.gap_after.get(part, {}))), '']
-    if dg.verdict in (PARTIAL, UNEXPLAINED):
+    if dg.verdict in (PARTIAL, UNEXPLAINED, AMBIGUOUS):
         md += ['### What is left unexplained', '', markdown_table(
             ['run', 'load-cell excess NRMSE', 'worst signal', 'residual band Hz', 'peak Hz',
              'mean residual N·m'],

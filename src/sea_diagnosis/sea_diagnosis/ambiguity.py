@@ -1,0 +1,60 @@
+"""Honest ambiguity: look-alike candidates and the experiment that would separate them.
+
+When candidates explain the same held-out residual about equally (entrained air, hose
+compliance and friction all slow the pressure build-up; backlash, a softer spring and a
+sensor dead band all change the torque near zero deflection), the diagnosis reports the
+*set* and proposes an experiment from :mod:`sea_experiments.experiments.separating`
+that the sequencer can run.  What the experiments show is documented there.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+__all__ = ['SEPARATING', 'separating_experiments']
+
+HYDRAULIC = frozenset({'entrained_air', 'hose_compliance', 'actuator_friction', 'pump_friction',
+                       'friction_stribeck', 'pump_leakage', 'orifice_leakage',
+                       'pump_mechanical_efficiency', 'pump_displacement',
+                       'actuator_displacement'})
+NEAR_ZERO = frozenset({'spring_backlash', 'spring_stiffness', 'sensor_deadband',
+                       'sensor_resolution', 'spring_softening', 'spring_hysteresis'})
+DYNAMIC = frozenset({'transport_delay', 'current_loop_lag', 'amplifier_gain'})
+
+SEPARATING: tuple[tuple[frozenset[str], str, dict, str], ...] = (
+    (HYDRAULIC, 'pressure_step_hold', {'step_nm': 10.0, 'n_steps': 4, 'hold_s': 2.0},
+     'held torque steps up and down: air stiffens with pressure (slow low steps, fast high '
+     'ones), hose compliance does not; leakage keeps the motor turning while a level is '
+     'held, friction does not; pump friction shows between current and ΔP, vane friction '
+     'between ΔP and the spring'),
+    (NEAR_ZERO, 'slow_triangle', {'amplitude_nm': 15.0, 'period_s': 8.0, 'cycles': 2},
+     'a slow triangle through zero deflection: backlash is a flat of the load cell around '
+     'zero, a dead band a flat of the spring-torque reading only, a wrong stiffness a '
+     'constant ratio everywhere, hysteresis a loop that widens with deflection'),
+    (DYNAMIC, 'multisine', {'f_min_hz': 0.5, 'f_max_hz': 20.0, 'n_lines': 20},
+     'a broad multisine: a delay gives a phase lag growing linearly with frequency and no '
+     'gain change, a current-loop lag a first-order phase and gain roll-off, a gain error '
+     'a constant gain ratio'),
+)
+"""(candidates it separates, experiment, parameters, what it shows)."""
+
+
+def separating_experiments(members: Sequence[str],
+                           controller: dict | None = None) -> list[dict]:
+    """The experiments that separate ``members`` (one per group they touch, most first).
+
+    Each entry: ``experiment``, ``params`` (with the ``controller`` settings, e.g. the
+    law and gains of the runs diagnosed), ``separates`` (the members it covers), ``why``
+    and ``command`` (a sequencer invocation).
+    """
+    out = []
+    members = list(members)
+    for group, name, params, why in SEPARATING:
+        hit = [m for m in members if m in group]
+        if len(hit) >= 1 and (len(hit) >= 2 or len(members) > len(hit)):
+            out.append({'experiment': name, 'params': {**params, **(controller or {})},
+                        'separates': hit, 'why': why,
+                        'command': 'ros2 run sea_experiments sequencer --ros-args '
+                                   f'-p experiment:={name}'})
+    out.sort(key=lambda e: -len(e['separates']))
+    return out
