@@ -1,0 +1,84 @@
+"""Calibration: a joint fit recovers known bench parameters, writes a profile that the
+plant and the diagnosis load, flags a value on its bound, and the diagnosis reports the
+two gaps apart."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from sea_diagnosis.calibrate import CalParam, calibrate, default_parameters
+from sea_diagnosis.candidates import ParamDef
+from sea_diagnosis.validation import Case, generate_runs
+from sea_experiments.experiments import build_plan
+from sea_plant_sim.params import load_profile, profile_calibration
+
+BENCH = {'amplifier.gain_error': 0.85, 'fluid.air_fraction': 0.02}
+
+
+@pytest.fixture(scope='module')
+def runs():
+    plans = {'open_loop': build_plan('open_loop_sines', {
+        'n_sines': 2, 'sine_duration_s': 1.5, 'rest_s': 0.3, 'settle_s': 0.3,
+        'amplitude_law_nm_hz': 2.0})}
+    return generate_runs(Case('healthy', 'control', (), BENCH, 0, 4), nominal='as_built',
+                         plans=plans)
+
+
+def _two(base):
+    by_name = {cp.name: cp for cp in default_parameters(base)}
+    return [by_name['amplifier_gain_error'], by_name['air_fraction']]
+
+
+def test_joint_fit_recovers_gain_and_air_and_writes_a_loadable_profile(runs, tmp_path):
+    base = load_profile('as_built')
+    cal = calibrate(runs, 'as_built', parameters=_two(base), jobs=1, fit_delay=False)
+    gain = cal.estimate('amplifier_gain_error')
+    air = cal.estimate('air_fraction')
+    assert gain.value == pytest.approx(0.85, rel=0.02)
+    assert air.value == pytest.approx(0.02, rel=0.10)
+    assert gain.low is not None and gain.low < gain.value < gain.high
+    assert not gain.at_bound and not air.at_bound
+    before = cal.gap_before['open_loop']['overall_excess_nrmse']
+    after = cal.gap_after['open_loop']['overall_excess_nrmse']
+    assert after < 0.2 * before
+    path = cal.write(tmp_path / 'calibrated.yaml')
+    loaded = load_profile(path)
+    assert loaded['amplifier.gain_error'] == pytest.approx(gain.value, rel=1e-9)
+    assert loaded['fluid.air_fraction'] == pytest.approx(air.value, rel=1e-9)
+    # everything not fitted is the base profile's
+    assert loaded['spring.stiffness_nm_per_rad'] == base['spring.stiffness_nm_per_rad']
+    section = profile_calibration(path)
+    assert section['model'] == 'as_built'
+    assert section['runs'][0]['label'] == 'open_loop'
+    assert 'sea_diagnosis' in section['software'] and section['date_utc']
+    est = {e['name']: e for e in section['estimates']}
+    assert est['amplifier_gain_error']['sigma'] > 0.0
+
+
+def test_value_on_a_bound_is_flagged(runs):
+    """Bounds that exclude the true gain (0.85): the fit stops on the lower bound and says
+    so, with the bound in the text."""
+    narrow = CalParam(ParamDef('amplifier_gain_error', '-', 0.95, 1.3, 'linear', 1.0, 'gain'),
+                      ('amplifier.gain_error',))
+    cal = calibrate(runs, 'as_built', parameters=[narrow], jobs=1, fit_delay=False)
+    e = cal.estimate('amplifier_gain_error')
+    assert e.at_bound and e.value == pytest.approx(0.95, abs=1e-3)
+    assert 'AT BOUND' in e.text()
+    assert 'amplifier_gain_error' in cal.calibration_section()['at_bound']
+
+
+def test_pump_efficiencies_split_into_laminar_leakage_and_mechanical_efficiency():
+    """eta_v and eta_m fitted apart set the total efficiency as their product."""
+    from sea_diagnosis.calibrate import overrides_for
+
+    base = load_profile('as_built')
+    by_name = {cp.name: cp for cp in default_parameters(base)}
+    over = overrides_for(base, [by_name['pump_volumetric_efficiency'],
+                                by_name['pump_mechanical_efficiency']], [0.8, 0.7])
+    assert over['pump.total_efficiency'] == pytest.approx(0.56, rel=1e-12)
+    only_v = overrides_for(base, [by_name['pump_volumetric_efficiency']], [0.8])
+    eta_m = base['pump.total_efficiency'] / base['pump.volumetric_efficiency']
+    assert only_v['pump.total_efficiency'] == pytest.approx(0.8 * eta_m, rel=1e-12)
+    assert math.isclose(by_name['extra_line_volume_m3'].pdef.upper, 2 * base.line_volume_m3)
