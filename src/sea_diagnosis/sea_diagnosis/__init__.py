@@ -10,6 +10,8 @@ locate      where: causal chain, links, frequency, regimes
 candidates  the library of candidate effects and component mismatches
 fitting     bounded 1-D/2-D parameter search, uncertainty, likelihood
 engine      the diagnosis: split, nominal, candidates, forward selection, verdict
+ambiguity   look-alike candidates and the experiments that separate them
+calibrate   joint grey-box fit on healthy runs -> calibrated profile (calibrate, then diagnose)
 report      Markdown + JSON + plots
 validation  harness: withheld effects, blind diagnosis, scores
 """
