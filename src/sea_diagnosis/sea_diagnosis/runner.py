@@ -48,6 +48,7 @@ from sea_controller.law import CONTROLLER_SCHEMA
 from sea_hw_driver import compiled as driver_jit
 from sea_hw_driver import kernel as drv_k
 from sea_hw_driver.core import DRIVER_SCHEMA
+from sea_hw_driver.timing import acting_answers
 from sea_msgs_py.jit import refresh_stale_cache
 from sea_plant_sim.dynamics import (
     NTRUTH,
@@ -106,7 +107,7 @@ def controller_vector(controller: Mapping[str, Any]) -> np.ndarray:
 def _loop(k: np.ndarray, seed: int, period_s: float, substeps: int, drv: np.ndarray,
           ctl: np.ndarray, closed: bool, inputs: np.ndarray, delay: int, out: np.ndarray,
           raw_out: np.ndarray, truth_out: np.ndarray, work: np.ndarray,
-          piv: np.ndarray) -> None:
+          piv: np.ndarray, acting: np.ndarray) -> None:
     """Run ``inputs.shape[0]`` control periods; see the module docstring."""
     x = np.zeros(NX)
     u = np.zeros(NU)
@@ -119,6 +120,8 @@ def _loop(k: np.ndarray, seed: int, period_s: float, substeps: int, drv: np.ndar
     raw_sample(x, u, k, seed, 0, raw)
     fifo = np.zeros(delay + 1)
     head = 0
+    answer_sp = np.zeros(inputs.shape[0])  # each sample's answer (realtime schedule)
+    answer_mt = np.zeros(inputs.shape[0])
     load_cell_feedback = ctl[law.C_FB_LOAD_CELL] > 0.5
     keep_raw = raw_out.shape[0] > 0
     keep_truth = truth_out.shape[0] > 0
@@ -146,6 +149,12 @@ def _loop(k: np.ndarray, seed: int, period_s: float, substeps: int, drv: np.ndar
             command = inputs[n, 1]
         # ---- driver: torque -> current (clipped) -> set point
         setpoint, _, motor_torque, _ = driver_jit.actuate(drv, command)
+        # ---- realtime: the answer of sample acting[n] acts now (0 V before the first)
+        answer_sp[n] = setpoint
+        answer_mt[n] = motor_torque
+        a = acting[n]
+        setpoint = answer_sp[a] if a >= 0 else 0.0
+        motor_torque = answer_mt[a] if a >= 0 else 0.0
         out[n, O_CMD] = command
         out[n, O_MT] = motor_torque
         # ---- transport delay on the set point (FIFO of delay + 1 entries)
@@ -279,7 +288,8 @@ class SimResult:
 
 
 def simulate(setup: RunSetup, params: PlantParams, *, delay_periods: int = 0,
-             noise: bool = False, keep_raw: bool = False) -> SimResult:
+             noise: bool = False, keep_raw: bool = False,
+             answer_delay_periods: np.ndarray | None = None) -> SimResult:
     """Re-simulate ``setup`` on the plant ``params`` (see the module docstring).
 
     Parameters
@@ -296,6 +306,10 @@ def simulate(setup: RunSetup, params: PlantParams, *, delay_periods: int = 0,
         Keep the plant's sensor noise (default off: the model's expected signals).
     keep_raw
         Also return the raw samples and the true state (``RunRecord`` layout).
+    answer_delay_periods
+        A realtime run's recorded answer delays, one per sample (the record's
+        ``answer_delay_periods``): the answer computed from sample ``k`` acts from
+        ``k + d`` on (:func:`sea_hw_driver.timing.acting_answers`); default 0 (lockstep).
 
     Returns
     -------
@@ -316,8 +330,13 @@ def simulate(setup: RunSetup, params: PlantParams, *, delay_periods: int = 0,
     truth_out = np.empty((n if keep_raw else 0, NTRUTH))
     work, piv = make_workspace()
     drv = driver_vector(setup.driver, params)
+    answers = np.zeros(n, dtype=np.int64)
+    if answer_delay_periods is not None:
+        given = np.asarray(answer_delay_periods, dtype=float)[:n]
+        answers[:given.size] = np.where(np.isfinite(given), given, -1)
     _loop(k, params.seed, setup.control_period_s, int(k[K_SUBSTEPS]), drv, setup._ctl,
-          setup.closed_loop, setup._inputs, delay, out, raw_out, truth_out, work, piv)
+          setup.closed_loop, setup._inputs, delay, out, raw_out, truth_out, work, piv,
+          acting_answers(answers))
     signals = {name: out[:, i] for i, name in enumerate(SIGNALS)}
     return SimResult(setup.t_s, signals, raw_out if keep_raw else None,
                      truth_out if keep_raw else None)

@@ -37,36 +37,12 @@ from sea_controller.law import TorqueController
 from sea_experiments import bench
 from sea_experiments.player import PlanPlayer, RunEvent, run_metadata
 from sea_hw_driver.core import CUT, DriverCore
-from sea_hw_driver.timing import applied_schedule
+from sea_hw_driver.timing import acting_answers
 from sea_msgs_py import contract
 from sea_plant_sim.params import PlantParams
 from sea_plant_sim.plant import Plant
 
-__all__ = ['acting_answers', 'run_plan']
-
-
-def acting_answers(answer_delay_periods: Sequence[int]) -> np.ndarray:
-    """Which sample's answer acts over each period, from the recorded answer delays.
-
-    Parameters
-    ----------
-    answer_delay_periods
-        Per sample ``k``: the answer computed from it acted from sample ``k + d`` on;
-        negative: never applied (missed or superseded).
-
-    Returns
-    -------
-    numpy.ndarray of int
-        Per period: the sample whose answer acts over it; -1 before the first one
-        (the bench holds what it had).  All-zero delays give ``0, 1, 2, ...``.
-    """
-    delays = np.asarray(answer_delay_periods, dtype=np.int64)
-    samples = np.arange(delays.size, dtype=np.int64)
-    answered = delays >= 0
-    acting, _ = applied_schedule(samples, samples[answered], delays[answered],
-                                 samples[answered].astype(float), np.ones(answered.sum()),
-                                 initial_v=-1.0)
-    return acting.astype(np.int64)
+__all__ = ['run_plan']
 
 
 def run_plan(plan: Any, plant_params: PlantParams, *,
@@ -110,7 +86,7 @@ def run_plan(plan: Any, plant_params: PlantParams, *,
         controller are still configured from ``plant_params`` (what the lab believes).
     answer_delay_periods
         A realtime run's recorded answer delays, one per plan sample (see
-        :func:`acting_answers`; the record's ``answer_delay_periods``, or
+        :func:`sea_hw_driver.timing.acting_answers`; the record's ``answer_delay_periods``, or
         :func:`sea_experiments.resim.answer_schedule` of its bag).  The answer
         computed from sample ``k`` acts from ``k + d`` on.  Default: lockstep (0 everywhere).
         Samples past its end are answered in time.

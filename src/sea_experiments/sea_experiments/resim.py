@@ -117,7 +117,7 @@ def resimulate(metadata: Mapping[str, Any] | RunBag,
         Stop early.
     answer_delay_periods
         The answer delay of every plan sample (see
-        :func:`sea_experiments.offline.acting_answers`); default: the bag's when
+        :func:`sea_hw_driver.timing.acting_answers`); default: the bag's when
         ``metadata`` is a realtime bag, else 0 (lockstep).
     """
     if isinstance(metadata, RunBag):

@@ -14,8 +14,9 @@ import numpy as np
 from sea_bag.record_bag import RunBag, from_bag, to_bag
 from sea_experiments import bench
 from sea_experiments.experiments import build_plan
-from sea_experiments.offline import acting_answers, run_plan
+from sea_experiments.offline import run_plan
 from sea_experiments.resim import answer_schedule, resimulate
+from sea_hw_driver.timing import acting_answers
 
 SINES = ('large_force_bandwidth', {'n_sines': 2, 'f_min_hz': 4.0, 'n_cycles': 2,
                                    'settling_s': 0.0, 'rest_s': 0.1, 'settle_s': 0.1})
@@ -74,3 +75,28 @@ def test_lockstep_records_have_zero_delays_and_a_record_without_them_writes_zero
                     reason=run.reason, events=run.events, origin_ns=run.origin_ns)
     bag = to_bag(old, path=tmp_path / 'lockstep_run')
     np.testing.assert_array_equal(from_bag(bag).signals['answer_delay_periods'], 0)
+
+
+def test_compiled_runner_replays_the_answer_schedule_as_run_plan_does():
+    from sea_diagnosis.data import from_record, model_for
+    from sea_diagnosis.runner import simulate
+    from sea_plant_sim.params import load_profile
+
+    plan = build_plan('large_force_bandwidth', {'n_cycles': 4, 'settling_s': 0.0,
+                                                'n_sines': 2, 'f_min_hz': 2.0,
+                                                'f_step_hz': 2.0, 'rest_s': 0.3,
+                                                'settle_s': 0.2})
+    plant = bench.bench_plant('thesis_bench', plan)
+    n = int(round(plan.duration_s * 1000.0)) + 10
+    record = run_plan(plan, plant, answer_delay_periods=_schedule(n, seed=3))
+    run = from_record(record)
+    model = model_for(run, load_profile('thesis_bench'))
+    sim = simulate(run.setup, model, noise=True,
+                   answer_delay_periods=record['answer_delay_periods'])
+    ignored = simulate(run.setup, model, noise=True)
+    for sig in ('spring_torque_nm', 'load_cell_torque_nm', 'motor_torque_nm',
+                'pressure_a_pa'):
+        scale = max(1.0, float(np.max(np.abs(record[sig]))))
+        assert np.max(np.abs(sim[sig] - record[sig])) <= 1e-9 * scale, sig
+    diff = ignored['spring_torque_nm'] - record['spring_torque_nm']
+    assert np.sqrt(np.mean(diff ** 2)) > 0.01 * np.std(record['spring_torque_nm'])

@@ -282,3 +282,27 @@ def applied_schedule(sample_stamps_ns: Sequence[int], answer_stamps_ns: Sequence
     setpoint[has] = setpoints[keep][acting[has]]
     enable[has] = enable_values[keep][acting[has]]
     return setpoint, enable
+
+
+def acting_answers(answer_delay_periods: Sequence[int]) -> np.ndarray:
+    """Which sample's answer acts over each period, from the recorded answer delays.
+
+    Parameters
+    ----------
+    answer_delay_periods
+        Per sample ``k``: the answer computed from it acted from sample ``k + d`` on;
+        negative: never applied (missed or superseded).
+
+    Returns
+    -------
+    numpy.ndarray of int
+        Per period: the sample whose answer acts over it; -1 before the first one
+        (the bench holds what it had).  All-zero delays give ``0, 1, 2, ...``.
+    """
+    delays = np.asarray(answer_delay_periods, dtype=np.int64)
+    samples = np.arange(delays.size, dtype=np.int64)
+    answered = delays >= 0
+    acting, _ = applied_schedule(samples, samples[answered], delays[answered],
+                                 samples[answered].astype(float), np.ones(answered.sum()),
+                                 initial_v=-1.0)
+    return acting.astype(np.int64)
