@@ -153,7 +153,8 @@ def from_record(record: Any, label: str | None = None, *, source: str = 'memory'
                      zeros if closed else np.asarray(sig['motor_command_nm'], dtype=float),
                      recorded('external_torque_nm'), recorded('grf_horizontal_n'),
                      recorded('grf_vertical_n'), closed, controller_settings(meta),
-                     driver_settings(meta), bench.plant_overrides_for(plan), label)
+                     driver_settings(meta), bench.plant_overrides_for(plan), label,
+                     sig.get('answer_delay_periods'))  # realtime runs: which answer acted when
     return BenchRun(label, plan.name, plan, setup, _with_dp(sig), record.status, record.reason,
                     source, {k: meta.get(k) for k in ('runner', 'bench', 'control_rate_hz')})
 

@@ -210,6 +210,8 @@ class RunSetup:
         Plant parameters the experiment implies (output mode, pendulum body).
     label : str
         Name for messages (bag name or experiment).
+    answer_delay_periods : (n,) int array or None
+        A realtime run's recorded answer delays (see :func:`simulate`); None: lockstep.
     """
 
     t_s: np.ndarray
@@ -223,6 +225,7 @@ class RunSetup:
     driver: dict
     plant_overrides: dict = field(default_factory=dict)
     label: str = 'run'
+    answer_delay_periods: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         t = np.asarray(self.t_s, dtype=float)
@@ -253,6 +256,13 @@ class RunSetup:
         digest.update(repr(sorted(self.driver.items())).encode())
         digest.update(repr(sorted(self.plant_overrides.items())).encode())
         digest.update(np.float64(self.control_period_s).tobytes())
+        if self.answer_delay_periods is not None:
+            given = np.asarray(self.answer_delay_periods, dtype=float)[:n]
+            delays = np.zeros(n, dtype=np.int64)
+            delays[:given.size] = np.where(np.isfinite(given), given, -1)
+            object.__setattr__(self, 'answer_delay_periods', delays if delays.any() else None)
+            if delays.any():
+                digest.update(delays.tobytes())
         object.__setattr__(self, 'key', digest.hexdigest()[:20])
 
     @property
@@ -271,7 +281,9 @@ class RunSetup:
         return RunSetup(self.t_s[:n], self.reference_nm[:n], self.motor_open_nm[:n],
                         self.external_torque_nm[:n], self.grf_horizontal_n[:n],
                         self.grf_vertical_n[:n], self.closed_loop, self.controller,
-                        self.driver, self.plant_overrides, self.label)
+                        self.driver, self.plant_overrides, self.label,
+                        None if self.answer_delay_periods is None
+                        else self.answer_delay_periods[:n])
 
 
 @dataclass(frozen=True, eq=False)
@@ -309,7 +321,8 @@ def simulate(setup: RunSetup, params: PlantParams, *, delay_periods: int = 0,
     answer_delay_periods
         A realtime run's recorded answer delays, one per sample (the record's
         ``answer_delay_periods``): the answer computed from sample ``k`` acts from
-        ``k + d`` on (:func:`sea_hw_driver.timing.acting_answers`); default 0 (lockstep).
+        ``k + d`` on (:func:`sea_hw_driver.timing.acting_answers`); default the
+        setup's (``RunSetup.answer_delay_periods``; None there: 0, lockstep).
 
     Returns
     -------
@@ -331,6 +344,8 @@ def simulate(setup: RunSetup, params: PlantParams, *, delay_periods: int = 0,
     work, piv = make_workspace()
     drv = driver_vector(setup.driver, params)
     answers = np.zeros(n, dtype=np.int64)
+    if answer_delay_periods is None:
+        answer_delay_periods = setup.answer_delay_periods
     if answer_delay_periods is not None:
         given = np.asarray(answer_delay_periods, dtype=float)[:n]
         answers[:given.size] = np.where(np.isfinite(given), given, -1)

@@ -77,7 +77,7 @@ def test_lockstep_records_have_zero_delays_and_a_record_without_them_writes_zero
     np.testing.assert_array_equal(from_bag(bag).signals['answer_delay_periods'], 0)
 
 
-def test_compiled_runner_replays_the_answer_schedule_as_run_plan_does():
+def test_diagnosis_runner_replays_the_recorded_answer_schedule_as_run_plan_does():
     from sea_diagnosis.data import from_record, model_for
     from sea_diagnosis.runner import simulate
     from sea_plant_sim.params import load_profile
@@ -91,9 +91,9 @@ def test_compiled_runner_replays_the_answer_schedule_as_run_plan_does():
     record = run_plan(plan, plant, answer_delay_periods=_schedule(n, seed=3))
     run = from_record(record)
     model = model_for(run, load_profile('thesis_bench'))
-    sim = simulate(run.setup, model, noise=True,
-                   answer_delay_periods=record['answer_delay_periods'])
-    ignored = simulate(run.setup, model, noise=True)
+    sim = simulate(run.setup, model, noise=True)  # the diagnosis' setup carries the schedule
+    ignored = simulate(run.setup, model, noise=True,
+                       answer_delay_periods=np.zeros(run.setup.n))
     for sig in ('spring_torque_nm', 'load_cell_torque_nm', 'motor_torque_nm',
                 'pressure_a_pa'):
         scale = max(1.0, float(np.max(np.abs(record[sig]))))
