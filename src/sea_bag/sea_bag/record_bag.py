@@ -455,6 +455,13 @@ class RunBag:
                 notes.append(f'{sig.meaning} not in {sig.topic} (field {sig.field}): not read')
                 continue
             out[name] = placed.values[:grid.n]
+            if sig.absent is not None:  # periods without a message: not held
+                offset = np.asarray(series[sig.topic].stamp_ns, dtype=np.int64) - origin
+                k = offset // period
+                sent = (offset % period == 0) & (k >= 0) & (k < grid.n) & np.isfinite(values)
+                have = np.zeros(grid.n, dtype=bool)
+                have[k[sent]] = True
+                out[name][~have] = sig.absent
             sources[name] = f'{sig.topic} {sig.field}' + (' (one period earlier)'
                                                            if sig.shift_periods else '')
             notes.extend(placed.describe(f'{sig.meaning} ({sig.topic})', grid))

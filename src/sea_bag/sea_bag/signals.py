@@ -64,6 +64,9 @@ class Signal:
     default : float or None
         The value when the topic is recorded without this field (bags from before the
         field existed); None: the signal is then not read.
+    absent : float or None
+        The value of a period without a message (instead of holding the one before);
+        None: held (commands) or interpolated (measurements).
     """
 
     name: str
@@ -76,6 +79,7 @@ class Signal:
     only_when: str | None = None
     also: tuple[tuple[str, str], ...] = ()
     default: float | None = None
+    absent: float | None = None
 
     @property
     def held(self) -> bool:
@@ -133,7 +137,7 @@ SIGNALS: tuple[Signal, ...] = (
     Signal('answer_delay_periods', contract.TOPIC_RAW_COMMAND,
            _joint('position', contract.RAW_ANSWER_DELAY), 'periods',
            'samples that arrived before the answer to this sample (realtime; 0 in '
-           'lockstep; -1: never answered)', COMMAND, default=0.0),
+           'lockstep; -1: never answered)', COMMAND, default=0.0, absent=-1.0),
     Signal('external_torque_nm', contract.TOPIC_EXTERNAL_TORQUE, 'torque_z', 'N·m',
            'external torque on the pendulum', COMMAND, only_when=PENDULUM),
     Signal('grf_horizontal_n', contract.TOPIC_GROUND_REACTION, 'force_x', 'N',

@@ -22,7 +22,6 @@ from typing import Any
 
 import numpy as np
 
-from sea_bag import signals
 from sea_bag.record_bag import RunBag
 from sea_bag.run_metadata import CLOCK_LOCKSTEP, RunMetadata
 from sea_bag.run_record import RunRecord
@@ -70,26 +69,16 @@ def driver_settings(metadata: Mapping[str, Any]) -> dict[str, Any]:
 def answer_schedule(bag: RunBag) -> np.ndarray:
     """The recorded answer delay of every plan sample of ``bag`` (``run_plan``'s input).
 
-    Read from ``/sea/raw/command`` as recorded (not held on the grid): per sample
-    ``k`` the ``answer_delay_periods`` of the answer stamped ``t_k``, -1 where no answer
-    to it was sent (missed or superseded).  A bag without the field (recorded before
-    it existed, lockstep) gives 0 for every answered sample.
+    The record's ``answer_delay_periods`` (``/sea/raw/command``): per sample ``k`` the
+    delay of the answer stamped ``t_k``, -1 where no answer to it was sent (missed or
+    superseded).  A bag without the field (recorded before it existed, lockstep) gives
+    0 for every sample.
     """
-    grid = bag.record([signals.CLOCK_SIGNAL]).grid
-    sig = signals.signal('answer_delay_periods')
-    delays = np.full(grid.n, -1, dtype=np.int64)
-    if sig.topic not in bag.bag.topics:
-        raise MetadataError(f'bag {bag.name!r} has no {sig.topic}: no answer schedule')
-    series = bag.bag.series_many([sig.topic])[sig.topic]
-    k = (np.asarray(series.stamp_ns, dtype=np.int64) - grid.origin_ns) // grid.period_ns
-    on_grid = ((np.asarray(series.stamp_ns, dtype=np.int64) - grid.origin_ns)
-               % grid.period_ns == 0) & (k >= 0) & (k < grid.n)
-    values = series.fields.get(sig.field)
-    if values is None:
-        values = np.full(len(series.stamp_ns), sig.default)
-    values = np.where(np.isfinite(values), values, -1)
-    delays[k[on_grid]] = values[on_grid].astype(np.int64)
-    return delays
+    name = 'answer_delay_periods'
+    record = bag.record([name])
+    if name not in record.signals:
+        raise MetadataError(f'bag {bag.name!r}: {bag.topic_problem(name)}: no answer schedule')
+    return np.asarray(record.signals[name], dtype=np.int64)
 
 
 def resimulate(metadata: Mapping[str, Any] | RunBag,

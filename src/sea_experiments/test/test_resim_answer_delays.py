@@ -100,3 +100,19 @@ def test_diagnosis_runner_replays_the_recorded_answer_schedule_as_run_plan_does(
         assert np.max(np.abs(sim[sig] - record[sig])) <= 1e-9 * scale, sig
     diff = ignored['spring_torque_nm'] - record['spring_torque_nm']
     assert np.sqrt(np.mean(diff ** 2)) > 0.01 * np.std(record['spring_torque_nm'])
+
+
+def test_a_period_without_an_answer_reads_as_never_applied_not_held(tmp_path):
+    plan = build_plan(*SINES)
+    run = run_plan(plan, bench.bench_plant('thesis_sim', plan), duration_s=0.2,
+                   answer_delay_periods=np.full(200, 2))
+    signals = dict(run.signals)
+    delays = signals['answer_delay_periods'].copy()
+    delays[[0, 50, 51, 120]] = np.nan  # no answer recorded for these samples
+    signals['answer_delay_periods'] = delays
+    gappy = type(run)(run.t_s, signals, run.raw, run.truth, run.metadata, status=run.status,
+                      reason=run.reason, events=run.events, origin_ns=run.origin_ns)
+    read = answer_schedule(RunBag.open(to_bag(gappy, path=tmp_path / 'gappy_run')))
+    expected = np.full(run.n, 2)
+    expected[[0, 50, 51, 120]] = -1
+    np.testing.assert_array_equal(read, expected)
