@@ -16,9 +16,16 @@ names from :mod:`sea_bag.run_metadata`)
   events; ``plan_start`` also puts ``plan_start_ns`` and the controller
   configuration in force at the plan start into the metadata (the metadata
   file was written before the sequencer configured the controller);
+* every ``heartbeat_s`` the bag is flushed (at most that much data is at risk if the
+  recorder is killed: :func:`sea_bag.repair.repair_bag` recovers the rest) and one
+  heartbeat line ``{"heartbeat": true, "written": N, "flushed_ns": T}`` goes to
+  stdout: the sequencer aborts the run when the heartbeats stop;
 * ``run_end`` (``status``, ``reason``) closes the bag with that status once the
-  data up to the end stamp has arrived (or after ``drain_s``), then the process
-  exits (``late_inputs`` and ``duration_s`` go into the metadata);
+  data up to the end stamp has arrived, then the process exits (``late_inputs`` and
+  ``duration_s`` go into the metadata).  Nothing stamped after the end is written.
+  A topic that stays silent for ``quiet_s`` (its publisher died: the controller of an
+  aborted run) is not waited for; an aborted run waits at most ``abort_drain_s``, a
+  completed one at most ``drain_s``;
 * SIGINT/SIGTERM, or the sequencer process disappearing, closes the bag as
   aborted with the reason: nothing recorded is lost.
 """
@@ -57,9 +64,15 @@ NODE_SCHEMA = ParamSchema([
     ParamSpec('metadata_file', '', 'JSON file with the run metadata'),
     ParamSpec('parent_pid', 0, 'close the bag as aborted if this process disappears',
               lower=0),
-    ParamSpec('drain_s', 60.0, 'longest wall time to wait for the data of the run after '
-              'run_end (a loaded machine can leave seconds of messages queued), s',
+    ParamSpec('drain_s', 60.0, 'longest wall time to wait for the data of a completed run '
+              'after run_end (a loaded machine can leave seconds of messages queued), s',
               lower=0.0),
+    ParamSpec('abort_drain_s', 1.0, 'longest wall time to wait for the data of an aborted '
+              'run after run_end, s', lower=0.0),
+    ParamSpec('quiet_s', 1.0, 'after run_end, a topic silent this long is not waited for '
+              '(its publisher is gone), s', lower=0.0),
+    ParamSpec('heartbeat_s', 0.1, 'flush the bag and send a heartbeat this often (the data '
+              'at risk if the recorder is killed), s', lower=0.01),
 ])
 
 _STAMP = struct.Struct('<iI')
@@ -86,13 +99,17 @@ class RecorderNode(Node):
         self.recorder = BagRecorder.create(
             self.options['bag_dir'], self.options['experiment'],
             storage=self.options['storage'], metadata=metadata,
-            start_ns=max(0, self.get_clock().now().nanoseconds))
+            start_ns=max(0, self.get_clock().now().nanoseconds),
+            flush_interval_s=self.options['heartbeat_s'])
         self.done = False
         self.end: tuple[str, str | None, int] | None = None
         self.end_wall = 0.0
         self.last_stamp_ns = 0
         self.received: set[str] = set()
         self.latest_stamp_ns: dict[str, int] = {}
+        self.last_wall: dict[str, float] = {}  # monotonic time of the last message per topic
+        self.written = 0
+        self.dropped_after_end = 0
         deep = QoSProfile(depth=contract.QOS_DEPTH_RECORDER)  # reliable, volatile
         for topic, msg_type in RECORDED.items():
             self.create_subscription(msg_type, topic, self._writer(topic), deep, raw=True)
@@ -100,7 +117,7 @@ class RecorderNode(Node):
             self.create_subscription(String, topic, self._writer(topic), EVENTS_QOS, raw=True)
         self.create_subscription(String, contract.TOPIC_EXPERIMENT_EVENT, self._on_event,
                                  EVENTS_QOS)
-        self.create_timer(0.1, self._supervise)
+        self.create_timer(self.options['heartbeat_s'], self._beat)
 
     def _now_ns(self) -> int:
         return max(0, self.get_clock().now().nanoseconds)
@@ -110,15 +127,37 @@ class RecorderNode(Node):
 
         stamped = topic in STAMPED
         latest = self.latest_stamp_ns
+        last_wall = self.last_wall
 
         def callback(data: bytes) -> None:
-            if not recorder.closed:
-                recorder.write_cdr(topic, self._now_ns(), data)
-                self.received.add(topic)
-                if stamped:  # header.stamp follows the 4-byte CDR encapsulation
-                    sec, nsec = _STAMP.unpack_from(data, 4)
-                    latest[topic] = sec * 1_000_000_000 + nsec
+            if recorder.closed:
+                return
+            now_ns = self._now_ns()
+            last_wall[topic] = time.monotonic()
+            self.received.add(topic)
+            stamp_ns = now_ns
+            if stamped:  # header.stamp follows the 4-byte CDR encapsulation
+                sec, nsec = _STAMP.unpack_from(data, 4)
+                stamp_ns = latest[topic] = sec * 1_000_000_000 + nsec
+            if self.end is not None and stamp_ns > self.end[2]:
+                self.dropped_after_end += 1  # past the end of the run: not part of it
+                return
+            recorder.write_cdr(topic, now_ns, data)
+            self.written += 1
         return callback
+
+    def _beat(self) -> None:
+        """Flush (bounds the data a kill loses) and tell the sequencer we are alive."""
+        self._supervise()
+        if self.done:
+            return
+        self.recorder.flush()
+        beat = {'heartbeat': True, 'written': self.written,
+                'flushed_ns': self.latest_stamp_ns.get(contract.TOPIC_SPRING_WRENCH)}
+        try:
+            print(json.dumps(beat), flush=True)
+        except (BrokenPipeError, OSError):
+            pass  # the sequencer is gone: _supervise closes the bag as aborted
 
     def _on_event(self, msg: String) -> None:
         try:
@@ -150,10 +189,15 @@ class RecorderNode(Node):
             return
         if self.end is not None:
             status, reason, stamp = self.end
-            # drained once the last sample of the run has arrived on the data topics
-            drained = all(self.latest_stamp_ns.get(t, -1) >= stamp for t in DRAIN_TOPICS
-                          if t in self.received)
-            if drained or time.monotonic() - self.end_wall > self.options['drain_s']:
+            now = time.monotonic()
+            quiet = now - self.options['quiet_s']
+            # drained once the last sample of the run has arrived on every data topic
+            # whose publisher is still sending
+            drained = all(self.latest_stamp_ns.get(t, -1) >= stamp
+                          or self.last_wall.get(t, 0.0) < quiet
+                          for t in DRAIN_TOPICS if t in self.received)
+            limit = self.options['drain_s' if status != STATUS_ABORTED else 'abort_drain_s']
+            if drained or now - self.end_wall > limit:
                 self.close(status, reason, stamp)
             return
         parent = self.options['parent_pid']

@@ -7,6 +7,11 @@ protocol with :mod:`sea_bag.recorder_node`:
 * the run metadata goes in a JSON file (``metadata_file``);
 * the recorder prints one JSON line ``{"bag": PATH, "ready": true}`` once its bag is
   open and its subscriptions are up (:meth:`RecorderProcess.start` blocks until then);
+* then, every ``heartbeat_s`` (0.1 s) after flushing the bag, one heartbeat line
+  ``{"heartbeat": true, "written": N, "flushed_ns": T}`` (messages written, newest
+  header stamp made durable); a reader thread keeps the newest
+  (:attr:`RecorderProcess.heartbeat_s`, :attr:`RecorderProcess.written`) so that the
+  sequencer can tell a dead or stalled recorder from a working one;
 * it closes the bag when the run's ``run_end`` event and the data up to its stamp have
   arrived, or when the parent process disappears, and then exits
   (:meth:`RecorderProcess.wait`).
@@ -22,6 +27,8 @@ import os
 import signal
 import subprocess
 import tempfile
+import threading
+import time
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -54,6 +61,12 @@ class RecorderProcess:
         self.process: subprocess.Popen | None = None
         self.bag_path: str | None = None
         self._metadata_path: Path | None = None
+        self.heartbeat_s: float | None = None
+        """Monotonic wall time of the last heartbeat (or of the ready line)."""
+        self.written = 0
+        """Messages written into the bag, as of the last heartbeat."""
+        self.flushed_ns: int | None = None
+        """Newest header stamp the recorder had made durable, as of the last heartbeat."""
 
     def start(self, metadata: Mapping[str, Any]) -> str:
         """Start the recorder with ``metadata`` and wait until its bag is open.
@@ -91,7 +104,22 @@ class RecorderProcess:
             self._forget_metadata()
             raise BagError(f'bag recorder failed to start (exit {self.process.returncode})'
                            ) from None
+        self.heartbeat_s = time.monotonic()
+        threading.Thread(target=self._read_heartbeats, name='recorder-heartbeat',
+                         daemon=True).start()
         return self.bag_path
+
+    def _read_heartbeats(self) -> None:
+        """Keep the newest heartbeat (also drains the pipe, which must never fill)."""
+        for line in self.process.stdout:
+            try:
+                beat = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            if isinstance(beat, dict) and beat.get('heartbeat'):
+                self.written = int(beat.get('written', 0))
+                self.flushed_ns = beat.get('flushed_ns')
+                self.heartbeat_s = time.monotonic()
 
     def alive(self) -> bool:
         """Whether the recorder process is running."""

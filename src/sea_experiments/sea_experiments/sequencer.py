@@ -22,10 +22,22 @@ Phases (:class:`Phase`)
    silences the controller) and resets a latched driver fault.  The phase ends once
    every request is answered without a refusal and, in closed loop, the controller's
    description shows the settings; that description is the controller configuration
-   in force recorded with the plan start.
+   in force recorded with the plan start.  A reset the driver refuses (its ``success``
+   field false, or no reset service) aborts the run with the driver's message; after
+   an accepted reset the plan waits until the driver reports the fault cleared.
 4. ``RUNNING``: each tick plays the plan (:class:`PlanPlayer`): inputs ahead, segment
    and progress events, the end (completed, driver fault, pendulum out of range).
 5. ``DONE``: ``RESTORE_CONTROLLER`` re-enables a controller an open-loop run silenced.
+
+Recorder supervision
+--------------------
+From the moment the recorder is started until the run ends, every supervision step
+gets a :class:`RecorderHealth` (the process is alive, the wall time of its last
+heartbeat, its count of messages written).  A dead recorder, a heartbeat older than
+:attr:`Timeouts.recorder_stall_s`, or a write count that has not moved for that long
+while the bench clock advanced aborts the run at once with the reason
+``recorder lost: ...`` (:data:`RECORDER_LOST`): a run whose data is not being kept
+must not go on driving the motor.
 """
 
 from __future__ import annotations
@@ -48,6 +60,8 @@ from sea_msgs_py import contract
 PLANT, DRIVER, CONTROLLER = (contract.TOPIC_PLANT_DESCRIPTION,
                              contract.TOPIC_DRIVER_DESCRIPTION,
                              contract.TOPIC_CONTROLLER_DESCRIPTION)
+RECORDER_LOST = 'recorder lost'
+"""Start of the abort reason when the recorder dies or stalls."""
 
 
 class Phase(enum.Enum):
@@ -72,6 +86,29 @@ class Timeouts:
     discovery_s: float = 3.0
     recorder_match_s: float = 10.0
     configure_s: float = 10.0
+    recorder_stall_s: float = 1.0
+
+
+@dataclass(frozen=True)
+class RecorderHealth:
+    """What the node knows of its recorder process at a supervision step.
+
+    Attributes
+    ----------
+    alive
+        The process is running.
+    exit_status
+        Its exit status once it has ended (None while alive).
+    heartbeat_s
+        Wall time of its last heartbeat line (None before the first).
+    written
+        Messages written into the bag, as of that heartbeat.
+    """
+
+    alive: bool
+    exit_status: int | None = None
+    heartbeat_s: float | None = None
+    written: int = 0
 
 
 @dataclass(frozen=True)
@@ -89,12 +126,19 @@ class BenchView:
     answers
         Once every configuration request is answered: the refusals (empty: all
         accepted); None while some are pending.
+    reset
+        The driver's answer to a fault reset, ``(success, message)``; None while it
+        is pending or when none was asked.
+    recorder
+        The recorder's health once it was started (None: not recording).
     """
 
     controller_present: bool = False
     plant_announced: bool = False
     matched: Mapping[str, int] = field(default_factory=dict)
     answers: tuple[str, ...] | None = None
+    reset: tuple[bool, str] | None = None
+    recorder: RecorderHealth | None = None
 
 
 @dataclass
@@ -154,6 +198,9 @@ class Sequencer:
         self._start_s = now_s
         self._phase_s = now_s
         self._matched_before: dict[str, int] = {}
+        self._written = -1  # recorder write count last seen, when it last moved:
+        self._written_s = now_s  # wall time and bench time
+        self._written_tick_ns: int | None = None
 
     # ---------------------------------------------------------- observations
     def on_description(self, topic: str, value: dict[str, Any]) -> None:
@@ -203,6 +250,14 @@ class Sequencer:
         """One wall-clock supervision step."""
         step = Step()
         elapsed = now_s - self._phase_s
+        if view.recorder is not None and self.phase is not Phase.DONE:
+            lost = self._recorder_lost(now_s, view.recorder)
+            if lost:
+                if self.player is not None and self.player.started \
+                        and self.last_tick_ns is not None:
+                    step.inputs = self.player.zero_inputs(self.last_tick_ns + self.period_ns)
+                self._abort(f'{RECORDER_LOST}: {lost}', step)
+                return step
         if self.phase is Phase.WAIT_BENCH:
             missing = self._bench_missing(now_s, view)
             if not missing:
@@ -224,16 +279,43 @@ class Sequencer:
                                      f'{self.timeouts.recorder_match_s:g} s; starting anyway')
                 self._configure(now_s, step)
         elif self.phase is Phase.CONFIGURING:
+            reset_ok = not self.reset_fault or (view.reset is not None and view.reset[0])
             if view.answers is not None and view.answers:
                 self._abort(f'controller refused the settings: {view.answers[0]}', step)
-            elif view.answers is not None and self._controller_configured():
+            elif self.reset_fault and view.reset is not None and not view.reset[0]:
+                self._abort(f'driver refused the fault reset: {view.reset[1] or "no reason"}'
+                            f' (fault: {self.driver_fault or "?"})', step)
+            elif view.answers is not None and self._controller_configured() and reset_ok \
+                    and not self.driver_fault:
                 self.phase = Phase.RUNNING
             elif elapsed > self.timeouts.configure_s:
-                what = ('did not answer' if view.answers is None
-                        else 'did not describe the requested settings')
+                if view.answers is None or (self.reset_fault and view.reset is None):
+                    what = 'did not answer'
+                elif self.driver_fault:
+                    what = f'still reports the fault after the reset ({self.driver_fault})'
+                else:
+                    what = 'did not describe the requested settings'
                 self._abort(f'controller or driver {what} within '
                             f'{self.timeouts.configure_s:g} s', step)
         return step
+
+    def _recorder_lost(self, now_s: float, health: RecorderHealth) -> str:
+        """Why the recorder counts as lost ('' while it is healthy)."""
+        stall_s = self.timeouts.recorder_stall_s
+        if not health.alive:
+            return f'the bag_recorder process ended (exit status {health.exit_status})'
+        if health.heartbeat_s is not None and now_s - health.heartbeat_s > stall_s:
+            return f'no heartbeat for {now_s - health.heartbeat_s:.1f} s'
+        if self.phase is not Phase.RUNNING:
+            return ''
+        if health.written != self._written:  # it is writing
+            self._written, self._written_s = health.written, now_s
+            self._written_tick_ns = self.last_tick_ns
+        elif now_s - self._written_s > stall_s and self.last_tick_ns is not None and (
+                self._written_tick_ns is None or self.last_tick_ns > self._written_tick_ns):
+            return (f'it wrote nothing for {now_s - self._written_s:.1f} s while the bench '
+                    'ran')
+        return ''
 
     def _bench_missing(self, now_s: float, view: BenchView) -> list[str]:
         missing = []

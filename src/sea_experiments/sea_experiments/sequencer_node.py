@@ -46,7 +46,15 @@ from sea_bag.run_metadata import EVENT_PROGRESS, EVENT_RUN_END, STATUS_COMPLETED
 from sea_experiments.experiments import EXPERIMENTS, build_plan
 from sea_experiments.graph import ExecutableNotFoundError, find_executable
 from sea_experiments.player import PlanInputs
-from sea_experiments.sequencer import Action, BenchView, Sequencer, Step, Timeouts
+from sea_experiments.sequencer import (
+    RECORDER_LOST,
+    Action,
+    BenchView,
+    RecorderHealth,
+    Sequencer,
+    Step,
+    Timeouts,
+)
 from sea_msgs_py import contract, messages
 from sea_msgs_py.node import CONTROL_QOS, EVENTS_QOS, builtin
 from sea_msgs_py.params import ParamSchema, ParamSpec
@@ -66,6 +74,9 @@ NODE_SCHEMA = ParamSchema([
               'matched on every input topic, s', **_POSITIVE),
     ParamSpec('configure_timeout_s', 10.0, 'wall time for the controller and the driver to '
               'take the settings, s', **_POSITIVE),
+    ParamSpec('recorder_stall_s', 1.0, 'abort the run (recorder lost) when the recorder '
+              'sends no heartbeat, or writes nothing while the bench runs, for this long, s',
+              **_POSITIVE),
     ParamSpec('recorder_close_timeout_s', 90.0, 'wall time for the recorder to drain the '
               "run's data and close the bag before it is interrupted, s", **_POSITIVE),
     ParamSpec('control_rate_hz', contract.CONTROL_RATE_HZ_DEFAULT,
@@ -104,10 +115,13 @@ class SequencerNode(Node):
             plan, control_rate_hz=o['control_rate_hz'], duration_s=o['duration_s'],
             lookahead_periods=o['lookahead_periods'], record=o['record'], lockstep=lockstep,
             timeouts=Timeouts(o['bench_timeout_s'], o['discovery_s'],
-                              o['recorder_match_timeout_s'], o['configure_timeout_s']),
+                              o['recorder_match_timeout_s'], o['configure_timeout_s'],
+                              o['recorder_stall_s']),
             now_s=time.monotonic())
         self.recorder: RecorderProcess | None = None
         self._futures: list = []
+        self._reset_future = None
+        self._reset_answer: tuple[bool, str] | None = None
         pub = self.create_publisher
         self._ref_pub = pub(WrenchStamped, contract.TOPIC_TORQUE_REFERENCE, CONTROL_QOS)
         self._cmd_pub = pub(JointState, contract.TOPIC_MOTOR_COMMAND, CONTROL_QOS)
@@ -165,11 +179,24 @@ class SequencerNode(Node):
         answers = None
         if all(f.done() for f in self._futures):
             answers = tuple(r.reason for f in self._futures
-                            for r in getattr(f.result(), 'results', []) if not r.successful)
+                            for r in f.result().results if not r.successful)
+        if self._reset_future is not None and self._reset_future.done():
+            # the answer's success field, not only that an answer came back
+            result = self._reset_future.result()
+            self._reset_answer = (bool(result.success), str(result.message))
+            self._reset_future = None
         self._apply(self.core.supervise(time.monotonic(), BenchView(
             self._param_client.service_is_ready(),
             self.count_publishers(contract.TOPIC_PLANT_DESCRIPTION) > 0,
-            self._match_counts(), answers)))
+            self._match_counts(), answers, self._reset_answer, self._recorder_health())))
+
+    def _recorder_health(self) -> RecorderHealth | None:
+        rec = self.recorder
+        if rec is None or rec.process is None:
+            return None
+        alive = rec.alive()
+        return RecorderHealth(alive, None if alive else rec.process.returncode,
+                              rec.heartbeat_s, rec.written)
 
     def _match_counts(self) -> dict[str, int]:
         """Subscriptions matched by the publishers whose messages the bag must hold."""
@@ -212,8 +239,12 @@ class SequencerNode(Node):
                 if self._param_client.service_is_ready() or self.core.closed_loop:
                     self._futures.append(self._param_client.call_async(
                         _set_parameters(self.core.settings())))
-                if self.core.reset_fault and self._reset_client.service_is_ready():
-                    self._futures.append(self._reset_client.call_async(Trigger.Request()))
+                if self.core.reset_fault:
+                    if self._reset_client.service_is_ready():
+                        self._reset_future = self._reset_client.call_async(Trigger.Request())
+                    else:
+                        self._reset_answer = (
+                            False, f'service {contract.SERVICE_DRIVER_RESET} not available')
             elif action is Action.RESTORE_CONTROLLER and self._param_client.service_is_ready():
                 self._param_client.call_async(_set_parameters({'enabled': True}))
 
@@ -264,7 +295,9 @@ def main(args: list[str] | None = None) -> int:
             rclpy.spin_once(node, timeout_sec=0.02)
         bag = None
         if node.recorder is not None:
-            node.recorder.wait(node.options['recorder_close_timeout_s'])
+            # a lost (stalled) recorder gets 2 s to close what it has, then is killed
+            lost = (node.core.reason or '').startswith(RECORDER_LOST)
+            node.recorder.wait(2.0 if lost else node.options['recorder_close_timeout_s'])
             bag = node.recorder.bag_path
             node.get_logger().info(f'bag closed: {bag}')
         status, reason = node.core.status, node.core.reason

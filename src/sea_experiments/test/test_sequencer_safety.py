@@ -1,0 +1,127 @@
+"""The sequencer acts on a refused fault reset and on a lost recorder (issue 12).
+
+A reset the driver answers with ``success: false`` must abort the run with the
+driver's message (before, any answer counted as done); an accepted reset must not
+start the plan until the driver reports the fault cleared.  A recorder that dies,
+stops sending heartbeats, or stops writing while the bench runs must abort the run
+at once with ``recorder lost`` and zero inputs from the next sample.
+"""
+
+from __future__ import annotations
+
+from sea_bag.run_metadata import STATUS_ABORTED
+from sea_experiments.experiments import build_plan
+from sea_experiments.sequencer import (
+    CONTROLLER,
+    DRIVER,
+    PLANT,
+    RECORDER_LOST,
+    BenchView,
+    Phase,
+    RecorderHealth,
+    Sequencer,
+    Timeouts,
+)
+
+P = 1_000_000  # ns
+SINES = ('large_force_bandwidth', {'n_sines': 1, 'f_min_hz': 4.0, 'n_cycles': 2,
+                                   'settling_s': 0.0, 'rest_s': 0.1, 'settle_s': 0.1})
+CONTROLLER_DEFAULTS = {'law': 'pi', 'mode': 'robot_in_control', 'feedback': 'spring',
+                       'kp': 1.3, 'ki_per_s': 0.3, 'kd_s': 0.0, 'feedforward_scale': 1.0,
+                       'enabled': True}
+
+
+def _configuring(fault: str = '', record: bool = False) -> Sequencer:
+    seq = Sequencer(build_plan(*SINES), control_rate_hz=1000.0, duration_s=None,
+                    lookahead_periods=5, record=record, lockstep=True,
+                    timeouts=Timeouts(configure_s=5.0, recorder_stall_s=1.0), now_s=0.0)
+    seq.on_measurement(0.0)
+    seq.on_description(DRIVER, {})
+    seq.on_description(PLANT, {'profile': 'thesis_sim', 'control_rate_hz': 1000.0})
+    seq.on_description(CONTROLLER, dict(CONTROLLER_DEFAULTS))
+    seq.on_driver_fault(fault)
+    seq.supervise(0.1, BenchView(True, True))
+    if record:
+        seq.recorder_started(0.1, {})
+        seq.supervise(0.2, BenchView(True, True))
+    assert seq.phase is Phase.CONFIGURING
+    seq.on_description(CONTROLLER, {**CONTROLLER_DEFAULTS, **seq.settings()})
+    return seq
+
+
+def test_a_refused_reset_aborts_with_the_drivers_message():
+    seq = _configuring('watchdog: no command for 20 periods')
+    assert seq.reset_fault
+    step = seq.supervise(0.3, BenchView(True, True, answers=(),
+                                        reset=(False, 'no motor command is arriving')))
+    (end,) = step.events
+    assert seq.finished and seq.status == STATUS_ABORTED
+    assert end['reason'].startswith('driver refused the fault reset: no motor command')
+    assert 'watchdog' in end['reason']
+
+
+def test_an_accepted_reset_waits_for_the_fault_to_clear():
+    seq = _configuring('spring torque 85.3 N·m beyond the 85.0 N·m limit')
+    accepted = BenchView(True, True, answers=(), reset=(True, 'reset'))
+    seq.supervise(0.3, BenchView(True, True, answers=()))  # reset still pending
+    assert seq.phase is Phase.CONFIGURING
+    seq.supervise(0.4, accepted)
+    assert seq.phase is Phase.CONFIGURING  # diagnostics still show the fault
+    seq.on_driver_fault('')
+    seq.supervise(0.5, accepted)
+    assert seq.phase is Phase.RUNNING
+    # a fault that never clears ends the wait with the reason
+    seq = _configuring('pressure 1.2e7 Pa beyond the limit')
+    (end,) = seq.supervise(6.0, accepted).events
+    assert 'still reports the fault after the reset' in end['reason']
+
+
+def test_no_reset_needed_no_reset_waited_for():
+    seq = _configuring()
+    assert not seq.reset_fault
+    seq.supervise(0.3, BenchView(True, True, answers=()))
+    assert seq.phase is Phase.RUNNING
+
+
+def _running(record: bool = True) -> Sequencer:
+    seq = _configuring(record=record)
+    seq.supervise(0.3, BenchView(True, True, answers=(),
+                                 recorder=RecorderHealth(True, None, 0.3, 10)))
+    assert seq.phase is Phase.RUNNING
+    seq.tick(0)
+    seq.tick(P)
+    return seq
+
+
+def test_a_dead_recorder_aborts_at_once_with_zero_inputs():
+    seq = _running()
+    step = seq.supervise(0.4, BenchView(True, True, answers=(),
+                                        recorder=RecorderHealth(False, -9, 0.3, 10)))
+    assert seq.finished and seq.status == STATUS_ABORTED
+    assert seq.reason.startswith(f'{RECORDER_LOST}: the bag_recorder process ended')
+    assert '-9' in seq.reason
+    assert step.inputs.reference_nm.tolist() == [0.0]
+    assert step.inputs.stamps_ns.tolist() == [2 * P]
+
+
+def test_a_silent_or_idle_recorder_counts_as_lost():
+    seq = _running()
+    healthy = RecorderHealth(True, None, 1.2, 10)
+    seq.supervise(0.5, BenchView(True, True, recorder=healthy))
+    assert not seq.finished  # heartbeat 0 s old; writes counted from here
+    seq.supervise(1.3, BenchView(True, True, recorder=RecorderHealth(True, None, 1.3, 50)))
+    seq.supervise(2.2, BenchView(True, True, recorder=RecorderHealth(True, None, 2.2, 90)))
+    assert not seq.finished
+    step = seq.supervise(3.5, BenchView(True, True, recorder=RecorderHealth(True, None, 2.2, 90)))
+    assert seq.finished and 'no heartbeat for 1.3 s' in seq.reason and step.events
+
+    seq = _running()
+    beat = 0.4
+    for now in (0.4, 0.9, 1.5):  # heartbeats go on, the count does not move
+        seq.supervise(now, BenchView(True, True, recorder=RecorderHealth(True, None, now, 10)))
+        beat = now
+    assert not seq.finished  # the bench did not advance either: nothing to write
+    seq.tick(2 * P)
+    seq.supervise(beat + 0.1, BenchView(True, True, recorder=RecorderHealth(True, None,
+                                                                           beat + 0.1, 10)))
+    assert seq.finished and 'wrote nothing for' in seq.reason
