@@ -16,10 +16,11 @@ names from :mod:`sea_bag.run_metadata`)
   events; ``plan_start`` also puts ``plan_start_ns`` and the controller
   configuration in force at the plan start into the metadata (the metadata
   file was written before the sequencer configured the controller);
-* every ``heartbeat_s`` the bag is flushed (at most that much data is at risk if the
-  recorder is killed: :func:`sea_bag.repair.repair_bag` recovers the rest) and one
-  heartbeat line ``{"heartbeat": true, "written": N, "flushed_ns": T}`` goes to
-  stdout: the sequencer aborts the run when the heartbeats stop;
+* every ``heartbeat_s`` of wall time (steady clock, also under sim time) the bag is
+  flushed (at most that much data is at risk if the recorder is killed:
+  :func:`sea_bag.repair.repair_bag` recovers the rest) and one heartbeat line
+  ``{"heartbeat": true, "written": N, "flushed_ns": T}`` goes to stdout: the sequencer
+  aborts the run when the heartbeats stop;
 * ``run_end`` (``status``, ``reason``) closes the bag with that status once the
   data up to the end stamp has arrived, then the process exits (``late_inputs`` and
   ``duration_s`` go into the metadata).  Nothing stamped after the end is written.
@@ -40,6 +41,7 @@ import sys
 import time
 from pathlib import Path
 
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from std_msgs.msg import String
@@ -102,6 +104,7 @@ class RecorderNode(Node):
             start_ns=max(0, self.get_clock().now().nanoseconds),
             flush_interval_s=self.options['heartbeat_s'])
         self.done = False
+        self.ready = False  # the ready line is out: heartbeats may follow
         self.end: tuple[str, str | None, int] | None = None
         self.end_wall = 0.0
         self.last_stamp_ns = 0
@@ -117,7 +120,11 @@ class RecorderNode(Node):
             self.create_subscription(String, topic, self._writer(topic), EVENTS_QOS, raw=True)
         self.create_subscription(String, contract.TOPIC_EXPERIMENT_EVENT, self._on_event,
                                  EVENTS_QOS)
-        self.create_timer(self.options['heartbeat_s'], self._beat)
+        # wall (steady) time, never the simulated clock: a lockstep bench runs its clock
+        # at a fraction of real time, which would space the heartbeats (and the
+        # flushes) by seconds and make a working recorder look stalled
+        self.create_timer(self.options['heartbeat_s'], self._beat,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def _now_ns(self) -> int:
         return max(0, self.get_clock().now().nanoseconds)
@@ -149,7 +156,7 @@ class RecorderNode(Node):
     def _beat(self) -> None:
         """Flush (bounds the data a kill loses) and tell the sequencer we are alive."""
         self._supervise()
-        if self.done:
+        if self.done or not self.ready:
             return
         self.recorder.flush()
         beat = {'heartbeat': True, 'written': self.written,
@@ -209,7 +216,12 @@ class RecorderNode(Node):
             return
         self.done = True
         if not self.recorder.closed:
+            started = time.monotonic()
             self.recorder.close(status, reason, stamp_ns=stamp_ns)
+            after = f'{started - self.end_wall:.2f} s after run_end, ' if self.end else ''
+            self.get_logger().info(
+                f'bag closed ({status}): {after}closing took {time.monotonic() - started:.2f} s'
+                f', {self.written} messages, {self.dropped_after_end} past the end dropped')
 
 
 def _alive(pid: int) -> bool:
@@ -248,6 +260,7 @@ def main(args: list[str] | None = None) -> int:
             if contract.TOPIC_SPRING_WRENCH in live and live <= node.received:
                 break
         print(json.dumps({'bag': str(node.recorder.path), 'ready': True}), flush=True)
+        node.ready = True
         while rclpy.ok() and not node.done:
             rclpy.spin_once(node, timeout_sec=0.05)
             if stop and not node.done:

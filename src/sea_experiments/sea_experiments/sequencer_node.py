@@ -15,7 +15,8 @@ it runs), the run events and the log lines, calls the controller's and the
 driver's services, and starts the ``bag_recorder``
 (:class:`sea_bag.recorder_process.RecorderProcess`).  Exit status 0 only for a
 completed run; the last stdout line is JSON with the status, the reason and the
-bag's path.
+bag's path (plus ``end_ns``, the first sample after the run, and what the recorder
+last reported durable).
 """
 
 from __future__ import annotations
@@ -301,7 +302,13 @@ def main(args: list[str] | None = None) -> int:
             bag = node.recorder.bag_path
             node.get_logger().info(f'bag closed: {bag}')
         status, reason = node.core.status, node.core.reason
-        print(json.dumps({'status': status, 'reason': reason, 'bag': bag}), flush=True)
+        result = {'status': status, 'reason': reason, 'bag': bag}
+        if node.recorder is not None:  # what the recorder last reported durable
+            result['recorder'] = {'written': node.recorder.written,
+                                  'flushed_ns': node.recorder.flushed_ns}
+        if node.core.last_tick_ns is not None:
+            result['end_ns'] = node.core.last_tick_ns + node.core.period_ns
+        print(json.dumps(result), flush=True)
         return 0 if status == STATUS_COMPLETED else 1
     finally:
         if node is not None:
