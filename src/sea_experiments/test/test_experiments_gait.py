@@ -10,10 +10,11 @@ from sea_experiments.experiments import build_plan
 from sea_plant_sim import winter
 
 CYCLE_S = 1.1396
+THESIS = {'moment_scale': 1.0}  # Winter's full moment (the default plays a fraction)
 
 
 def test_stance_profile_is_winter_heel_strike_to_toe_off():
-    plan = build_plan('stance_torque_tracking')
+    plan = build_plan('stance_torque_tracking', THESIS)
     stances = [s for s in plan.segments if s.name.startswith('stance_')]
     assert len(stances) == 10
     toe_off = winter.toe_off_percent()
@@ -40,7 +41,7 @@ def data_time():
 
 def test_ramps_and_rests_around_each_repetition():
     plan = build_plan('stance_torque_tracking', {'repetitions': 2, 'ramp_s': 0.4,
-                                                 'rest_s': 0.5})
+                                                 'rest_s': 0.5, **THESIS})
     names = [s.name for s in plan.segments]
     assert names == ['settle', 'ramp_in_01', 'stance_01', 'ramp_out_01', 'rest_01',
                      'ramp_in_02', 'stance_02', 'ramp_out_02', 'rest_02']
@@ -80,7 +81,7 @@ def test_stance_on_the_pendulum_applies_the_ground_reaction():
 
 
 def test_swing_profile_toe_off_to_heel_strike_with_angle_limits():
-    plan = build_plan('swing_torque_tracking', {'angle_limits_rad': [-0.3, 1.5]})
+    plan = build_plan('swing_torque_tracking', {'angle_limits_rad': [-0.3, 1.5], **THESIS})
     assert plan.output_mode == 'pendulum'
     assert tuple(plan.angle_limits_rad) == (-0.3, 1.5)
     swings = [s for s in plan.segments if s.name.startswith('swing_')]
@@ -98,7 +99,8 @@ def test_swing_profile_toe_off_to_heel_strike_with_angle_limits():
 
 
 def test_body_mass_scales_and_peak_limit():
-    light = build_plan('stance_torque_tracking', {'body_mass_kg': 60.0, 'repetitions': 1})
+    light = build_plan('stance_torque_tracking', {'body_mass_kg': 60.0, 'repetitions': 1,
+                                                  **THESIS})
     seg = light.segments[2]
     assert float(light.reference_nm(seg.start_s + 0.14 * CYCLE_S)) == pytest.approx(36.9)
-    assert build_plan('stance_torque_tracking', {'body_mass_kg': 121.0})  # 74.7 N·m peak
+    assert build_plan('stance_torque_tracking', {'body_mass_kg': 121.0, **THESIS})  # 74.7 N·m peak

@@ -45,7 +45,7 @@ def test_noise_is_band_limited_with_the_requested_rms():
 
 
 def test_fades_keep_nearly_all_power_in_band():
-    plan = build_plan('zero_impedance')
+    plan = build_plan('zero_impedance', {'noise_rms_nm': 2.0})
     x, rate_hz = _noise_samples(plan)
     assert abs(x[0]) < 1e-12 and abs(x[-1]) < 1e-3
     power = np.abs(np.fft.rfft(x)) ** 2

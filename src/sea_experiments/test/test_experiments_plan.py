@@ -23,7 +23,7 @@ from sea_experiments.experiments import (
 # small overrides that keep every plan short for the checks over all experiments
 QUICK = {
     'spring_calibration': {},
-    'open_loop_sines': {},
+    'open_loop_sines': {'amplitude_law_nm_hz': 24.0},  # the thesis's law
     'large_force_bandwidth': {'n_cycles': 15, 'settling_s': 0.0, 'n_sines': 5},
     'small_force_bandwidth': {'n_cycles': 15, 'settling_s': 0.0, 'n_sines': 5},
     'stance_torque_tracking': {'repetitions': 3},
@@ -156,7 +156,8 @@ def test_default_params_are_complete_and_json():
     ('large_force_bandwidth', {'n_sines': 600}, 'n_sines', 'Nyquist'),
     ('large_force_bandwidth', {'f_min_hz': 600.0, 'n_sines': 1}, 'f_min_hz', 'Nyquist'),
     ('small_force_bandwidth', {'max_amplitude_nm': 80.0}, 'max_amplitude_nm', '<= 75'),
-    ('stance_torque_tracking', {'body_mass_kg': 130.0}, 'body_mass_kg', 'above the 75'),
+    ('stance_torque_tracking', {'body_mass_kg': 130.0, 'moment_scale': 1.0}, 'body_mass_kg',
+     'above the 75'),
     ('stance_torque_tracking', {'output_mode': 'free'}, 'output_mode', 'not one of'),
     ('swing_torque_tracking', {'angle_limits_rad': [0.2, 2.0]}, 'angle_limits_rad',
      'hanging position'),

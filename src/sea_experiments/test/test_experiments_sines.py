@@ -24,7 +24,7 @@ def _fit_sine(plan, seg, fn, rate_hz=2000.0):
 
 
 def test_open_loop_amplitude_law_at_the_pump_and_motor():
-    plan = build_plan('open_loop_sines')
+    plan = build_plan('open_loop_sines', {'amplitude_law_nm_hz': 24.0})  # the thesis's
     sines = _sines(plan)
     assert [s.meta['frequency_hz'] for s in sines] == [2.0 * k for k in range(1, 10)]
     assert plan.control == 'open_loop' and plan.controller is None

@@ -70,9 +70,23 @@ def angle_limit_spec() -> ParamSpec:
                      unit='rad', lower=-2.0 * np.pi, upper=2.0 * np.pi, kind='pair')
 
 
-def _gait_specs() -> tuple[ParamSpec, ...]:
+STANCE_MOMENT_SCALE = 0.6
+"""Default fraction of Winter's stance moment: the full moment (73.8 N·m at 120 kg) drives
+the thesis's PI into the current limit on ``thesis_sim`` and the spring to the 85 N·m
+limit (1.3 s); 0.6 (44 N·m) peaks at 66 N·m there."""
+SWING_MOMENT_SCALE = 0.08
+"""Default fraction of Winter's swing moment: the free pendulum is transparent between
+repetitions, so each adds to the swing; the full moment takes it past −0.5 rad on
+``thesis_sim`` and ``as_built`` in the first repetition, 0.08 keeps it within ±0.37 rad
+over the ten."""
+
+
+def _gait_specs(moment_scale: float) -> tuple[ParamSpec, ...]:
     return common_specs() + controller_specs(feedback='spring') + body_specs() + (
         ParamSpec('repetitions', 10, 'number of repetitions of the profile', unit='-', lower=1),
+        ParamSpec('moment_scale', moment_scale, "fraction of Winter's knee moment played as "
+                  'the reference (1 = the full moment of body_mass_kg)', unit='-', lower=0.0,
+                  exclusive_lower=True, upper=1.0),
         ParamSpec('rest_s', 1.0, 'zero reference between repetitions (after '
                   'the ramp out, before the ramp in)', unit='s', lower=0.0),
         ParamSpec('ramp_s', 0.3, 'raised-cosine ramp from zero to the '
@@ -85,12 +99,12 @@ def _gait_specs() -> tuple[ParamSpec, ...]:
     )
 
 
-STANCE_SPECS = _gait_specs() + (
+STANCE_SPECS = _gait_specs(STANCE_MOMENT_SCALE) + (
     ParamSpec('output_mode', 'fixed',
               "'fixed' (thesis 6.6) or 'pendulum' with the stance ground reaction forces "
               'at its tip (thesis simulation, sec. 5.3.2)', choices=('fixed', 'pendulum')),
 )
-SWING_SPECS = _gait_specs()
+SWING_SPECS = _gait_specs(SWING_MOMENT_SCALE)
 
 
 def check_angle_limits(name: str, limits: list[float]) -> tuple[float, float]:
@@ -112,10 +126,10 @@ def pendulum_info(params: Mapping[str, Any]) -> dict[str, float]:
 
 
 def _moment_evaluator(start_s: float, body_mass_kg: float, start_pct: float,
-                      cycle_s: float) -> Evaluator:
+                      cycle_s: float, scale: float = 1.0) -> Evaluator:
     def evaluate(t: np.ndarray) -> np.ndarray:
         percent = start_pct + 100.0 * (np.asarray(t) - start_s) / cycle_s
-        return winter.knee_moment_nm(body_mass_kg, percent)
+        return scale * winter.knee_moment_nm(body_mass_kg, percent)
     return evaluate
 
 
@@ -134,12 +148,12 @@ def _build(name: str, phase: str, output_mode: str, params: dict[str, Any],
     start_pct, end_pct = (0.0, toe_off) if phase == 'stance' else (toe_off, 100.0)
     cycle_s = data.cycle_duration_s
     duration_s = (end_pct - start_pct) / 100.0 * cycle_s
-    mass = params['body_mass_kg']
+    mass, scale = params['body_mass_kg'], params['moment_scale']
     fine_pct = np.linspace(start_pct, end_pct, 2001)
-    profile = winter.knee_moment_nm(mass, fine_pct)
+    profile = scale * winter.knee_moment_nm(mass, fine_pct)
     check_peak(name, 'body_mass_kg', float(np.max(np.abs(profile))))
-    first_nm = float(winter.knee_moment_nm(mass, start_pct))
-    last_nm = float(winter.knee_moment_nm(mass, end_pct))
+    first_nm = scale * float(winter.knee_moment_nm(mass, start_pct))
+    last_nm = scale * float(winter.knee_moment_nm(mass, end_pct))
     pendulum = output_mode == 'pendulum'
     limits = check_angle_limits(name, params['angle_limits_rad']) if pendulum else None
     ramp_s = params['ramp_s']
@@ -150,13 +164,15 @@ def _build(name: str, phase: str, output_mode: str, params: dict[str, Any],
         plan.add(f'ramp_in_{k:02d}', ramp_s, 'profile', 'transition',
                  {'repetition': k, 'from_nm': 0.0, 'to_nm': first_nm},
                  reference_nm=ramp_evaluator(plan.t_s, ramp_s, 0.0, first_nm))
-        channels = {'reference_nm': _moment_evaluator(plan.t_s, mass, start_pct, cycle_s)}
+        channels = {'reference_nm': _moment_evaluator(plan.t_s, mass, start_pct, cycle_s,
+                                                      scale)}
         if pendulum and phase == 'stance':
             channels['grf_horizontal_n'], channels['grf_vertical_n'] = _grf_evaluators(
                 plan.t_s, mass)
         plan.add(f'{phase}_{k:02d}', duration_s, 'profile', 'measure',
                  {'repetition': k, 'phase': phase, 'start_pct': start_pct,
-                  'end_pct': end_pct, 'body_mass_kg': mass, 'start_nm': first_nm,
+                  'end_pct': end_pct, 'body_mass_kg': mass, 'moment_scale': scale,
+                  'start_nm': first_nm,
                   'end_nm': last_nm, 'peak_nm': float(np.max(profile)),
                   'min_nm': float(np.min(profile)),
                   'ground_reaction': bool(pendulum and phase == 'stance')},

@@ -71,9 +71,18 @@ LARGE_FORCE = 'large_force_bandwidth'
 SMALL_FORCE = 'small_force_bandwidth'
 
 
-def _sweep_specs(f_min_hz: float, f_step_hz: float, n_sines: int) -> tuple[ParamSpec, ...]:
+OPEN_LOOP_AMPLITUDE_LAW_NM_HZ = 5.0
+"""Default ``A_m`` of the open-loop sines.  The thesis's 24 N·m·Hz (1.5 N·m at the motor at
+2 Hz) is clipped by the 0.64 N·m current limit and still rings the open-loop resonance
+near 2 Hz to 127 N·m of spring torque on ``thesis_sim`` (tripping the 85 N·m limit in
+0.2 s); 5 N·m·Hz peaks at 61 N·m there.  The closed-loop sweeps keep the thesis's 24."""
+
+
+def _sweep_specs(f_min_hz: float, f_step_hz: float, n_sines: int,
+                 amplitude_law_nm_hz: float = 24.0) -> tuple[ParamSpec, ...]:
     return (
-        ParamSpec('amplitude_law_nm_hz', 24.0, 'A_m of eq. 6.8: amplitude A_m / f (thesis: 24)',
+        ParamSpec('amplitude_law_nm_hz', amplitude_law_nm_hz,
+                  'A_m of eq. 6.8: amplitude A_m / f (thesis: 24)',
                   unit='N·m·Hz', lower=0.0, exclusive_lower=True),
         ParamSpec('f_min_hz', f_min_hz, 'first frequency', unit='Hz', lower=0.0,
                   exclusive_lower=True, kind='float'),
@@ -84,7 +93,7 @@ def _sweep_specs(f_min_hz: float, f_step_hz: float, n_sines: int) -> tuple[Param
     )
 
 
-OPEN_LOOP_SPECS = common_specs() + _sweep_specs(2.0, 2.0, 9) + (
+OPEN_LOOP_SPECS = common_specs() + _sweep_specs(2.0, 2.0, 9, OPEN_LOOP_AMPLITUDE_LAW_NM_HZ) + (
     ParamSpec('sine_duration_s', 6.0, 'minimum length of each sine (rounded up to whole cycles)',
               unit='s', lower=0.0, exclusive_lower=True),
     ParamSpec('min_cycles', 0, 'minimum number of cycles of each sine', unit='-', lower=0),

@@ -44,7 +44,8 @@ from .waveforms import bandlimited_noise, interpolating_evaluator, smoothstep
 NAME = 'zero_impedance'
 
 SPECS = common_specs() + controller_specs(feedback='spring') + body_specs() + (
-    ParamSpec('noise_rms_nm', 2.0, 'RMS of the external noise torque', unit='N·m', lower=0.0,
+    # 2 N·m RMS took the pendulum of as_built past -0.5 rad (to -0.62); 1 N·m: +/-0.24 rad
+    ParamSpec('noise_rms_nm', 1.0, 'RMS of the external noise torque', unit='N·m', lower=0.0,
               exclusive_lower=True),
     ParamSpec('band_low_hz', 0.5, 'lower edge of the noise band', unit='Hz', lower=0.0),
     ParamSpec('band_high_hz', 20.0, 'upper edge of the noise band', unit='Hz', lower=0.0,
