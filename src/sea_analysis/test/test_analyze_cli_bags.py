@@ -47,12 +47,13 @@ SHORT = {
         'unload_s': 0.5}),
     'stance': ('thesis_sim', 'stance_torque_tracking', {
         'repetitions': 2, 'rest_s': 0.3, 'ramp_s': 0.2, 'settle_s': 0.2,
-        'body_mass_kg': 60.0}),
+        'body_mass_kg': 60.0, 'moment_scale': 1.0}),
     'swing': ('thesis_sim', 'swing_torque_tracking', {
         'repetitions': 2, 'rest_s': 0.3, 'ramp_s': 0.2, 'settle_s': 0.2, 'body_mass_kg': 60.0,
-        'angle_limits_rad': [-3.0, 3.0]}),
+        'moment_scale': 1.0, 'angle_limits_rad': [-3.0, 3.0]}),
     'zero_impedance': ('thesis_sim', 'zero_impedance', {
-        'duration_s': 8.0, 'fade_s': 0.3, 'settle_s': 0.2, 'band_low_hz': 1.0}),
+        'duration_s': 8.0, 'fade_s': 0.3, 'settle_s': 0.2, 'band_low_hz': 1.0,
+        'noise_rms_nm': 2.0}),
     'multisine': ('thesis_sim', 'multisine', {
         'period_s': 2.0, 'periods': 4, 'f_min_hz': 0.5, 'n_lines': 15, 'settle_s': 0.2}),
 }

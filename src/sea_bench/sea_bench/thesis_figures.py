@@ -153,11 +153,11 @@ def run_specs(quick: bool = False) -> dict[str, RunSpec]:
       of viscous friction at the vane.
     """
     cal = {'ramp_s': 0.0, 'unload_s': 0.0}
-    ol: dict[str, Any] = {}
+    ol: dict[str, Any] = {'amplitude_law_nm_hz': 24.0}  # the thesis's (default: 5)
     sweep: dict[str, Any] = {'n_cycles': 15, 'settling_s': 0.0}
     if quick:
         cal['step_interval_s'] = 4.0
-        ol = {'sine_duration_s': 3.0, 'rest_s': 1.0}
+        ol = {**ol, 'sine_duration_s': 3.0, 'rest_s': 1.0}
         sweep = {'n_cycles': 6, 'settling_s': 0.0, 'rest_s': 1.0}
     return {
         'calibration': RunSpec.make('spring_calibration', cal),
