@@ -7,7 +7,9 @@ only feeds it observations and carries out its :class:`Action` s.
 
 Phases (:class:`Phase`)
 -----------------------
-1. ``WAIT_BENCH``: until the driver measures and has described itself, the
+1. ``WAIT_BENCH``: until the driver measures, has described itself and has
+   reported its state on ``/diagnostics`` (1 Hz: until then a latched fault would go
+   unseen and unreset, and the plan would start into a cut output), the
    controller is up and described (open loop: or not discovered within
    :attr:`Timeouts.discovery_s`), and a simulated plant has described itself (always
    in lockstep, where the simulated ``/clock`` is the plant's; otherwise when a plant
@@ -190,6 +192,7 @@ class Sequencer:
         self.measured = False
         self.output_angle_rad: float | None = None
         self.driver_fault = ''
+        self.driver_state_known = False  # a /diagnostics status of the driver came in
         self.reset_fault = False
         self.player: PlanPlayer | None = None
         self.status: str | None = None
@@ -212,7 +215,9 @@ class Sequencer:
             self.output_angle_rad = output_angle_rad
 
     def on_driver_fault(self, fault: str) -> None:
+        """The driver's latched fault from its ``/diagnostics`` status ('' = none)."""
         self.driver_fault = fault
+        self.driver_state_known = True
 
     @property
     def finished(self) -> bool:
@@ -323,6 +328,8 @@ class Sequencer:
             missing.append('no measurements from hw_driver')
         if DRIVER not in self.descriptions:
             missing.append('no driver description')
+        if not self.driver_state_known:
+            missing.append('no driver status on /diagnostics')
         discovered = now_s - self._start_s > self.timeouts.discovery_s
         described = CONTROLLER in self.descriptions
         if not (view.controller_present and described) and not (

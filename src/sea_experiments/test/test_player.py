@@ -166,6 +166,7 @@ def _sequencer(plan, record=True, lockstep=True, **timeouts) -> Sequencer:
 def _bring_up(seq: Sequencer) -> None:
     seq.on_measurement(0.0)
     seq.on_description(DRIVER, {'spring_stiffness_nm_per_rad': 150.0})
+    seq.on_driver_fault('')  # its /diagnostics status: no fault
     seq.on_description(PLANT, {'profile': 'thesis_sim', 'control_rate_hz': 500.0})
     seq.on_description(CONTROLLER, dict(CONTROLLER_DEFAULTS))
 
@@ -242,11 +243,13 @@ def test_open_loop_silences_the_controller_and_feeds_the_driver_zeros():
     lockstep = _sequencer(plan, record=False, discovery_s=1.0)
     lockstep.on_measurement(0.0)
     lockstep.on_description(DRIVER, {})
+    lockstep.on_driver_fault('')
     assert lockstep.supervise(1.5, BenchView()).actions == []  # a lockstep plant describes
     assert lockstep._bench_missing(1.5, BenchView()) == ['no plant description']
     seq = _sequencer(plan, record=False, lockstep=False, discovery_s=1.0)  # e.g. hardware
     seq.on_measurement(0.0)
     seq.on_description(DRIVER, {})
+    seq.on_driver_fault('')
     assert seq.supervise(0.5, BenchView()).actions == []       # maybe a controller comes
     assert seq.supervise(1.5, BenchView()).actions == [Action.CONFIGURE]
     assert seq.settings() == {'enabled': False}

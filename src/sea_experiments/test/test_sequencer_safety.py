@@ -125,3 +125,27 @@ def test_a_silent_or_idle_recorder_counts_as_lost():
     seq.supervise(beat + 0.1, BenchView(True, True, recorder=RecorderHealth(True, None,
                                                                            beat + 0.1, 10)))
     assert seq.finished and 'wrote nothing for' in seq.reason
+
+
+def test_the_plan_waits_for_the_drivers_state():
+    """Until the driver's /diagnostics status is in, a latched fault would go unseen:
+    the bench is not up, and no configure (hence no reset) is decided."""
+    seq = Sequencer(build_plan(*SINES), control_rate_hz=1000.0, duration_s=None,
+                    lookahead_periods=5, record=False, lockstep=True,
+                    timeouts=Timeouts(bench_s=2.0), now_s=0.0)
+    seq.on_measurement(0.0)
+    seq.on_description(DRIVER, {})
+    seq.on_description(PLANT, {'profile': 'thesis_sim', 'control_rate_hz': 1000.0})
+    seq.on_description(CONTROLLER, dict(CONTROLLER_DEFAULTS))
+    assert not seq.supervise(0.1, BenchView(True, True)).actions
+    assert seq.phase is Phase.WAIT_BENCH
+    seq.on_driver_fault('sensor pressure_a_v out of range: 0.834 V')
+    seq.supervise(0.2, BenchView(True, True))
+    assert seq.phase is Phase.CONFIGURING and seq.reset_fault
+    # a driver that never reports its state ends the wait with the reason
+    seq = Sequencer(build_plan(*SINES), control_rate_hz=1000.0, duration_s=None,
+                    lookahead_periods=5, record=False, lockstep=True,
+                    timeouts=Timeouts(bench_s=2.0), now_s=0.0)
+    seq.on_measurement(0.0)
+    (end,) = seq.supervise(2.5, BenchView(True, True)).events
+    assert 'no driver status on /diagnostics' in end['reason']
