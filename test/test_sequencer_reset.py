@@ -15,6 +15,7 @@ starts and asks for a reset before it plays anything.
 from __future__ import annotations
 
 import json
+import time
 
 from sea_bag.run_metadata import STATUS_ABORTED, STATUS_COMPLETED
 from sea_experiments import bench
@@ -62,6 +63,7 @@ def test_an_accepted_reset_lets_the_run_play_to_the_end(graph):
     files = _plant(graph, watchdog_periods=20, answer_timeout_s=0.05)
     driver = graph.nodes['hw_driver']
     assert wait_for(lambda: 'law pi' in graph.nodes['torque_controller'].log(), 120)
+    time.sleep(15.0)  # the controller drives the bench (the driver is ACTIVE)
     graph.nodes['torque_controller'].kill()
     assert wait_for(lambda: 'FAULT latched' in driver.log(), 120), driver.log()[-2000:]
     graph.start_bench('torque_controller', ros_args(params_file=files['torque_controller']))
