@@ -4,8 +4,9 @@ Run from the repo root after ``source scripts/env.sh``::
 
     python benchmarks/fault_campaign.py
 
-The driver faults run in-process on the simulated bench ``thesis_sim`` (fixed end),
-with the same pure cores the nodes run (``Plant``, ``DriverCore``, ``TorqueController``),
+The driver faults (and the command claim's second writer) run in-process on the
+simulated bench ``thesis_sim`` (fixed end), with the same pure cores the nodes run
+(``Plant``, ``DriverCore``, ``TorqueController``, ``CommandClaim``),
 one control period at a time as in the lockstep graph: the controller tracks 10 N·m,
 a fault is injected at 0.5 s, the condition is removed after ``CLEAR_S``, and a reset is
 asked for every 10 periods from the injection on (the operator, or the sequencer, pressing
@@ -58,6 +59,7 @@ from sea_bag.repair import repair_bag
 from sea_controller.law import TorqueController
 from sea_experiments import bench
 from sea_hw_driver.core import DriverCore, DriverState
+from sea_hw_driver.owner import CommandClaim
 from sea_msgs_py import contract
 from sea_plant_sim.plant import Plant
 
@@ -81,6 +83,7 @@ class Injection:
     raw: Callable[[int, list[float]], list[float] | None] = lambda k, r: r  # None: stale
     driver: dict = field(default_factory=dict)
     onset_spring_nm: float | None = None  # the fault starts when the spring passes this
+    second_writer: bool = False  # a foreign node publishes 40 N·m on the command topic
 
 
 def _during(k: int) -> bool:
@@ -110,6 +113,7 @@ def injections(pressure_v_at_limit: float) -> list[Injection]:
                   if _during(k) else r),
         Injection('stale sensors (no raw sample)',
                   raw=lambda k, r: None if _during(k) else r),
+        Injection('second writer (40 N·m on /sea/motor/command)', second_writer=True),
     ]
 
 
@@ -130,9 +134,15 @@ def run_driver_fault(inj: Injection) -> dict[str, str]:
     spring = np.full(n, np.nan)
     first_after_reset_a = None
     measured = 0
+    claim = CommandClaim('torque_controller', 'sequencer')
+    claim.owner_described(True)
     onset = None if inj.onset_spring_nm is not None else INJECT_K
     for k in range(n):
         stamp_s = k * PERIOD_S
+        if inj.second_writer:  # the node's graph check (every graph_check_s; here each period)
+            writers = [('torque_controller', '/')] + ([('intruder', '/')] if _during(k) else [])
+            claim.update_graph(writers)
+            driver.owner_condition(claim.second_writer())
         raw = inj.raw(k, list(sample))
         if raw is None:  # the node's wall-clock deadline: no sample for a while
             driver.sensors_stale((k - INJECT_K + 1) * PERIOD_S)
@@ -144,6 +154,10 @@ def run_driver_fault(inj: Injection) -> dict[str, str]:
             u = controller.update(inj.reference_nm(k), m.spring_torque_nm, PERIOD_S,
                                   m.output_angle_rad)
             u = inj.command(k, u)
+            if inj.second_writer and _during(k):  # the intruder's command arrives too
+                claim.accepts(ahead=True)
+            if u is not None and not claim.accepts(ahead=False):
+                u = None  # refused by the claim: the node never hands it to the core
             act = driver.missed_period() if u is None else driver.command(u)
         if not math.isfinite(act.setpoint_v) or abs(act.setpoint_v) > limit_v + 1e-9:
             unsafe.append(f'set point {act.setpoint_v} V at {k}')
@@ -237,9 +251,6 @@ def main() -> int:
     pressure_v = c['pressure_limit_pa'] * c['pressure_sensitivity_v_per_pa'] + \
         c['pressure_offset_v']
     rows = [run_driver_fault(inj) for inj in injections(pressure_v)]
-    rows.append({'fault': 'second writer on /sea/motor/command',
-                 'detected': 'not covered', 'safe': '-',
-                 'recovered': '-', 'lost': '- (the driver has no command claim yet)'})
     rows.append(run_recorder_kill())
     cols = [('fault', 'fault'), ('detected', 'detected in periods'), ('safe', 'output safe'),
             ('recovered', 'recovered'), ('lost', 'data lost')]
@@ -248,7 +259,7 @@ def main() -> int:
     print('-|-'.join('-' * w for w in widths))
     for r in rows:
         print(' | '.join(r[key].ljust(w) for (key, _), w in zip(cols, widths)))
-    driver_rows = rows[:-2]
+    driver_rows = rows[:-1]
     safe = sum(r['safe'] == 'yes' for r in driver_rows)
     recovered = sum(r['recovered'].startswith('yes') for r in driver_rows)
     worst = max(int(r['detected']) for r in driver_rows if r['detected'].isdigit())
