@@ -131,7 +131,8 @@ def test_closed_loop_spring_mode_matches_sqrt_k_one_plus_p_r_over_j():
 
 
 def test_open_loop_2hz_input_is_clipped_by_the_12_a_drive():
-    plan = build_plan('open_loop_sines', {'n_sines': 1, 'sine_duration_s': 4.0, 'rest_s': 0.5})
+    plan = build_plan('open_loop_sines', {'n_sines': 1, 'sine_duration_s': 4.0, 'rest_s': 0.5,
+                                          'amplitude_law_nm_hz': 24.0})  # the thesis's law
     plant = bench.bench_plant('thesis_sim', plan)
     rec = run_plan(plan, plant, driver_overrides=UNPROTECTED_DRIVER)
     assert rec.status == 'completed', rec.reason
