@@ -21,6 +21,7 @@ setup(
     entry_points={
         'console_scripts': [
             'bench_run = sea_bench.cli.bench_run:main',
+            'bench_nodes = sea_bench.bench_nodes:main',
             'thesis_figures = sea_bench.cli.thesis_figures:main',
         ],
     },

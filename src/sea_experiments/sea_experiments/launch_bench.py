@@ -43,18 +43,23 @@ def write_params_file(path: Path, node_name: str, params: Mapping[str, Any]) -> 
 def start_simulated_bench(graph: Graph, plant: PlantParams, *, clock_mode: str = 'lockstep',
                           controller: Mapping[str, Any] | None = None,
                           driver: Mapping[str, Any] | None = None,
-                          control_rate_hz: float = contract.CONTROL_RATE_HZ_DEFAULT
-                          ) -> dict[str, Path]:
+                          control_rate_hz: float = contract.CONTROL_RATE_HZ_DEFAULT,
+                          plant_node: Mapping[str, Any] | None = None,
+                          composite: bool = False) -> dict[str, Path]:
     """Start plant_sim, hw_driver and torque_controller for ``plant``.
 
-    Returns the parameter files written (in ``graph.log_dir``).
+    ``plant_node`` adds ``plant_sim``'s own parameters (``publish_truth``,
+    ``realtime_priority``, ``cpu`` ...).  ``composite`` runs the three nodes in one
+    process (``sea_bench bench_nodes``: separate nodes on the same topics, one
+    executor) instead of three.  Returns the parameter files written (in
+    ``graph.log_dir``).
     """
     sim_time = clock_mode == 'lockstep'
     files = {
         'plant_sim': write_params_file(
             graph.log_dir / 'plant_sim.yaml', 'plant_sim',
             {'profile': plant.profile, 'clock_mode': clock_mode,
-             'control_rate_hz': float(control_rate_hz),
+             'control_rate_hz': float(control_rate_hz), **(plant_node or {}),
              **{f'plant.{k}': v for k, v in plant.overrides.items()}}),
         'hw_driver': write_params_file(
             graph.log_dir / 'hw_driver.yaml', 'hw_driver',
@@ -64,6 +69,12 @@ def start_simulated_bench(graph: Graph, plant: PlantParams, *, clock_mode: str =
             {**bench.controller_config(plant, controller), 'use_sim_time': sim_time,
              'control_rate_hz': float(control_rate_hz)}),
     }
+    if composite:
+        args = ['--ros-args']
+        for path in files.values():
+            args += ['--params-file', str(path)]
+        graph.start('bench_nodes', 'sea_bench', 'bench_nodes', args)
+        return files
     for name, path in files.items():
         graph.start_bench(name, ros_args(params_file=path))
     return files

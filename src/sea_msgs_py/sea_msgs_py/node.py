@@ -33,7 +33,7 @@ from __future__ import annotations
 import json
 import math
 import sys
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import rclpy
@@ -209,27 +209,55 @@ class DescriptionPublisher:
         self._pub.publish(String(data=json.dumps(payload, default=str)))
 
 
-def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
-    """Init rclpy, build the node, spin until shutdown; refuse bad parameters cleanly.
+EXECUTORS = ('single', 'events')
+"""``SEA_EXECUTOR``: ``single`` (rclpy's SingleThreadedExecutor, the default) or
+``events`` (``rclpy.experimental.EventsExecutor``)."""
 
-    A ``ValueError`` raised while the node is built (a :class:`ParameterError`,
-    or a core's own validation) is printed as one line on stderr and the
-    process exits with status 2.
+
+def make_executor() -> rclpy.executors.Executor:
+    """The executor ``SEA_EXECUTOR`` names (:data:`EXECUTORS`; default ``single``)."""
+    import os
+
+    name = os.environ.get('SEA_EXECUTOR', 'single') or 'single'
+    if name not in EXECUTORS:
+        raise ValueError(f"SEA_EXECUTOR={name!r}: one of {', '.join(EXECUTORS)}")
+    if name == 'events':
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor()
+    return rclpy.executors.SingleThreadedExecutor()
+
+
+def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = None) -> int:
+    """Init rclpy, build the nodes, spin them in one executor until shutdown.
+
+    The executor is :func:`make_executor`'s.  A ``ValueError`` raised while a
+    node is built (a :class:`ParameterError`, or a core's own validation) is
+    printed as one line on stderr and the process exits with status 2.
     """
     rclpy.init(args=args)
-    node = None
+    nodes: list[Node] = []
     try:
         try:
-            node = factory()
+            executor = make_executor()
+            for factory in factories:
+                nodes.append(factory())
         except ValueError as exc:
             print(f'error: {exc}', file=sys.stderr, flush=True)
             return 2
-        rclpy.spin(node)
+        for node in nodes:
+            executor.add_node(node)
+        executor.spin()
     except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
         pass
     finally:
-        if node is not None:
+        for node in reversed(nodes):
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
     return 0
+
+
+def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
+    """:func:`run_nodes` for one node."""
+    return run_nodes([factory], args)

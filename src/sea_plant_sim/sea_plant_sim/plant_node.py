@@ -20,14 +20,28 @@ Clock modes
     ``use_sim_time``.  If no command arrives for ``kick_s`` of wall time the
     current sample is re-sent (discovery at start-up, a lost message).
 ``realtime``
-    Advances on a wall-clock timer at the control rate, holding the latest
-    command (zero-order hold, like a DAQ).
+    Samples on the wall clock like a DAQ: a dedicated thread sleeps to absolute
+    deadlines ``t0 + k T`` (monotonic clock) and steps the plant with the
+    latest raw command (zero-order hold).  Sample ``k`` is stamped
+    ``t0_wall + k T`` (ROS/system time).  A late wake-up catches up (every due
+    period is stepped and published); more than ``max_catch_up_periods`` behind,
+    the older periods are stepped unpublished and counted as overruns, so the
+    simulated time never runs slower than the wall clock
+    (:mod:`sea_plant_sim.realtime`).  ``/diagnostics`` (``sea/plant_sim``, 1 Hz)
+    shows the sample rate, late samples, overruns, and the sample -> raw command
+    latency measured here at the hardware boundary (p50/p99/max, answers in time,
+    late, missing).
 """
 
 from __future__ import annotations
 
+import ctypes
+import os
+import sys
+import threading
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
@@ -39,6 +53,7 @@ from sea_msgs_py import contract, messages
 from sea_msgs_py.node import (
     CLOCK_QOS,
     CONTROL_QOS,
+    DIAGNOSTICS_QOS,
     DescriptionPublisher,
     declare_parameters,
     read_validated_parameters,
@@ -48,6 +63,7 @@ from sea_msgs_py.params import ParamSchema, ParamSpec
 from sea_plant_sim.params import SCHEMA as PLANT_SCHEMA
 from sea_plant_sim.params import load_profile
 from sea_plant_sim.plant import Plant
+from sea_plant_sim.realtime import AnswerStats, DeadlineSchedule
 
 PLANT_PREFIX = 'plant.'
 
@@ -62,6 +78,14 @@ NODE_SCHEMA = ParamSchema([
     ParamSpec('publish_truth', True, 'publish the true state on /sea/plant/truth'),
     ParamSpec('kick_s', 0.2, 'lockstep: re-send the current sample after this wall time '
               'without a command', unit='s', lower=0.0, exclusive_lower=True),
+    ParamSpec('max_catch_up_periods', 5, 'realtime: most due periods published at one '
+              'late wake-up; older ones are stepped unpublished (overruns)', unit='-',
+              lower=1),
+    ParamSpec('realtime_priority', 0, 'realtime: SCHED_FIFO priority of the sampling '
+              'thread (0: normal scheduling; needs CAP_SYS_NICE or an rtprio limit)',
+              unit='-', lower=0, upper=99),
+    ParamSpec('cpu', -1, 'realtime: pin the process to this CPU (-1: any)', unit='-',
+              lower=-1),
 ], read_only=True)
 
 
@@ -110,23 +134,106 @@ class PlantSimNode(Node):
         self.create_subscription(WrenchStamped, contract.TOPIC_GROUND_REACTION,
                                  self._on_ground_reaction, CONTROL_QOS)
         wall = RosClock(clock_type=ClockType.STEADY_TIME)
+        self.schedule: DeadlineSchedule | None = None
+        self.answers = AnswerStats(self.period_ns)
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
         if self.lockstep:
             self.create_timer(0.02, self._kick, clock=wall)
         else:
-            self.create_timer(self.period_ns * 1e-9, self._tick, clock=wall)
+            self._max_catch_up = values['max_catch_up_periods']
+            self._rt_priority = values['realtime_priority']
+            if values['cpu'] >= 0:
+                os.sched_setaffinity(0, {values['cpu']})
+            self._diag_pub = self.create_publisher(DiagnosticArray, contract.TOPIC_DIAGNOSTICS,
+                                                   DIAGNOSTICS_QOS)
+            self.create_timer(1.0, self._publish_diagnostics, clock=wall)
         DescriptionPublisher(self, contract.TOPIC_PLANT_DESCRIPTION).publish(
             {**params.to_dict(), 'clock_mode': values['clock_mode'],
              'control_rate_hz': values['control_rate_hz']})
         self.get_logger().info(
             f"profile {params.profile} ({values['clock_mode']}, "
             f"{values['control_rate_hz']:g} Hz), overrides {sorted(overrides)}")
-        self._publish()
+        if self.lockstep:
+            self._publish()
+        else:
+            # the executor thread hands the GIL over within 0.2 ms, not the default 5 ms
+            sys.setswitchinterval(2e-4)
+            self._thread = threading.Thread(target=self._sample_loop, name='sampling',
+                                            daemon=True)
+            self._thread.start()
 
     # --------------------------------------------------------------- time
     def _stamp_ns(self) -> int:
         if self.lockstep:
             return self.plant.sample_index * self.period_ns
         return self._t0_wall_ns + self.plant.sample_index * self.period_ns
+
+    # ------------------------------------------------------ realtime sampling
+    def _sample_loop(self) -> None:
+        """Sample on absolute wall-clock deadlines (the sampling thread)."""
+        _tighten_timer_slack()
+        if self._rt_priority > 0:
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self._rt_priority))
+            except OSError as exc:
+                self.get_logger().warn(f'realtime_priority {self._rt_priority} refused '
+                                       f'({exc}): normal scheduling')
+        start_ns = time.monotonic_ns() + self.period_ns
+        # sample k is stamped t0_wall + k T: the wall time of its monotonic deadline
+        self._t0_wall_ns = time.time_ns() + (start_ns - time.monotonic_ns())
+        self.schedule = schedule = DeadlineSchedule(self.period_ns, start_ns,
+                                                    self._max_catch_up)
+        while not self._stop.is_set():
+            now = time.monotonic_ns()
+            wait_ns = schedule.next_deadline_ns - now
+            if wait_ns > 0:
+                time.sleep(wait_ns * 1e-9)
+                continue
+            due = schedule.due(now)
+            # sample j is the plant after j steps (sample 0: the initial state)
+            index = due.first_index
+            for _ in range(due.skipped):  # overrun: the physics keeps the wall clock's pace
+                if index > 0:
+                    self._step()
+                index += 1
+            for _ in range(due.published):
+                if index > 0:
+                    self._step()
+                index += 1
+                self._publish()
+                self.answers.sent(self.plant.sample_index, time.monotonic_ns())
+
+    def _step(self) -> None:
+        self._sample = self.plant.step(self._setpoint_v, self._enable,
+                                       external_torque_nm=self._external_torque_nm,
+                                       grf_horizontal_n=self._grf_n[0],
+                                       grf_vertical_n=self._grf_n[1])
+
+    def _publish_diagnostics(self) -> None:
+        schedule = self.schedule
+        if schedule is None:
+            return
+        now = time.monotonic_ns()
+        values = {'samples': schedule.published, 'sample_rate_hz': schedule.rate_hz(now),
+                  'samples_late': schedule.late, 'overruns': schedule.overruns,
+                  'max_wakeup_lateness_ms': schedule.max_lateness_ns * 1e-6,
+                  'sim_time_s': self.plant.sample_index * self.period_ns * 1e-9,
+                  'wall_time_s': (now - schedule.start_ns) * 1e-9,
+                  **self.answers.summary()}
+        level, message = 'OK', 'sampling on the wall clock'
+        if schedule.overruns:
+            level, message = 'WARN', f'{schedule.overruns} overruns (samples dropped)'
+        elif schedule.late:
+            level, message = 'WARN', f'{schedule.late} samples published late'
+        self._diag_pub.publish(messages.make_diagnostics(
+            self.get_clock().now().nanoseconds, 'sea/plant_sim', level, message, values))
+
+    def destroy_node(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=1.0)
+        super().destroy_node()
 
     # --------------------------------------------------------- callbacks
     def _on_command(self, msg: JointState) -> None:
@@ -136,17 +243,20 @@ class PlantSimNode(Node):
             self.get_logger().error(f'bad raw command: {exc}')
             return
         self._setpoint_v, self._enable = setpoint_v, enable > 0.5
-        if self.lockstep and messages.stamp_ns(msg.header.stamp) == self._stamp_ns():
-            self._advance()
+        stamp = messages.stamp_ns(msg.header.stamp)
+        if self.lockstep:
+            if stamp == self._stamp_ns():
+                self._advance()
+        else:
+            index, rest = divmod(stamp - self._t0_wall_ns, self.period_ns)
+            if rest == 0:
+                self.answers.answer(index, time.monotonic_ns())
 
     def _on_external_torque(self, msg: WrenchStamped) -> None:
         self._external_torque_nm = messages.read_torque(msg)
 
     def _on_ground_reaction(self, msg: WrenchStamped) -> None:
         self._grf_n = (float(msg.wrench.force.x), float(msg.wrench.force.y))
-
-    def _tick(self) -> None:
-        self._advance()
 
     def _kick(self) -> None:
         if time.monotonic() - self._last_advance > self._kick_s:
@@ -155,10 +265,7 @@ class PlantSimNode(Node):
 
     # ------------------------------------------------------------ stepping
     def _advance(self) -> None:
-        self._sample = self.plant.step(self._setpoint_v, self._enable,
-                                       external_torque_nm=self._external_torque_nm,
-                                       grf_horizontal_n=self._grf_n[0],
-                                       grf_vertical_n=self._grf_n[1])
+        self._step()
         self._last_advance = time.monotonic()
         self._publish()
 
@@ -170,6 +277,15 @@ class PlantSimNode(Node):
         if self.publish_truth:
             self._truth_pub.publish(messages.make_joint_state(
                 stamp, contract.PLANT_TRUTH_NAMES, position=self.plant.truth_vector()))
+
+
+def _tighten_timer_slack() -> None:
+    """Wake-ups within 1 µs of the deadline instead of Linux's default 50 µs slack."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(29, 1000, 0, 0, 0)  # PR_SET_TIMERSLACK, ns, this thread
+    except (OSError, AttributeError):
+        pass  # not Linux: the default slack
 
 
 def main(args: list[str] | None = None) -> int:
