@@ -171,7 +171,15 @@ class PlantSimNode(Node):
 
     # ------------------------------------------------------ realtime sampling
     def _sample_loop(self) -> None:
-        """Sample on absolute wall-clock deadlines (the sampling thread)."""
+        """The sampling thread; it ends quietly when rclpy shuts down under it."""
+        try:
+            self._sample_on_deadlines()
+        except Exception:  # noqa: BLE001 - a publish after shutdown ends the thread
+            if not self._stop.is_set() and self.context.ok():
+                raise
+
+    def _sample_on_deadlines(self) -> None:
+        """Sample on absolute wall-clock deadlines."""
         _tighten_timer_slack()
         if self._rt_priority > 0:
             try:
