@@ -64,6 +64,7 @@ LEVERS = {
     'composite': {'composite': True},
     'fifo': {'plant_node': {'realtime_priority': 50}},
     'pinned': {'plant_node': {'cpu': 1}},
+    'fifo_all': {'rt_priority': 50},
 }
 FLOOR_TOPICS = ('/bench_floor/a', '/bench_floor/b', '/bench_floor/c', '/bench_floor/d')
 
@@ -110,18 +111,20 @@ class Variant:
     env: dict[str, str] = field(default_factory=dict)
     plant_node: dict[str, Any] = field(default_factory=dict)
     composite: bool = False
+    rt_priority: int = 0
 
     @classmethod
     def lever(cls, name: str) -> Variant:
         spec = LEVERS[name]
         return cls(name, dict(spec.get('env', {})), dict(spec.get('plant_node', {})),
-                   bool(spec.get('composite', False)))
+                   bool(spec.get('composite', False)), int(spec.get('rt_priority', 0)))
 
 
 def _start(graph: Graph, variant: Variant, clock_mode: str, rate_hz: float,
            experiment: str, duration_s: float, record: bool, bag_dir: Path):
     plant = bench.bench_plant('thesis_sim')
     graph.env.update(variant.env)
+    graph.rt_priority = variant.rt_priority
     pinned = 'cpu' in variant.plant_node
     start_simulated_bench(graph, plant, clock_mode=clock_mode, control_rate_hz=rate_hz,
                           plant_node=variant.plant_node, composite=variant.composite)

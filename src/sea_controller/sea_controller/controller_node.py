@@ -1,7 +1,8 @@
 """``torque_controller`` node: a thin ROS adapter around :class:`TorqueController`.
 
-Subscribes the fed-back torque (``/sea/spring/wrench`` or
-``/sea/load_cell/wrench``), the reference and the joint states; on every
+Subscribes the fed-back torque in use (``/sea/spring/wrench`` or
+``/sea/load_cell/wrench``), the reference and, only in patient-in-control
+mode with gravity compensation, the joint states; on every
 fed-back sample it runs one control period with the latest reference stamped
 at or before the sample, and publishes ``/sea/motor/command`` stamped with the
 sample's stamp (the driver matches commands to samples by stamp): lockstep
@@ -60,16 +61,12 @@ class TorqueControllerNode(Node):
             DiagnosticArray, contract.TOPIC_DIAGNOSTICS, DIAGNOSTICS_QOS)
         self.create_subscription(WrenchStamped, contract.TOPIC_TORQUE_REFERENCE,
                                  self._on_reference, CONTROL_QOS)
-        self.create_subscription(JointState, contract.TOPIC_JOINT_STATES,
-                                 self._on_joint_states, CONTROL_QOS)
-        self._feedback_subs = {
-            'spring': self.create_subscription(
-                WrenchStamped, contract.TOPIC_SPRING_WRENCH,
-                lambda m: self._on_feedback('spring', m), CONTROL_QOS),
-            'load_cell': self.create_subscription(
-                WrenchStamped, contract.TOPIC_LOAD_CELL_WRENCH,
-                lambda m: self._on_feedback('load_cell', m), CONTROL_QOS),
-        }
+        # only the inputs the law in force reads: every subscription costs one
+        # executor pass per control period (see docs/real-bench.md)
+        self._feedback_sub = None
+        self._feedback_source = ''
+        self._joints_sub = None
+        self._subscribe_inputs()
         self._description = DescriptionPublisher(self, contract.TOPIC_CONTROLLER_DESCRIPTION)
         self._describe()
         on_parameter_change(self, NODE_SCHEMA, self._reconfigure)
@@ -86,6 +83,26 @@ class TorqueControllerNode(Node):
         angle = messages.joint_values(msg, 'position').get(contract.JOINT_OUTPUT)
         if angle is not None:
             self._output_angle_rad = angle
+
+    def _subscribe_inputs(self) -> None:
+        """Subscribe the fed-back torque in use, and the joints if the mode reads them."""
+        cfg = self.law.config
+        source = cfg['feedback']
+        if source != self._feedback_source:
+            if self._feedback_sub is not None:
+                self.destroy_subscription(self._feedback_sub)
+            topic = {'spring': contract.TOPIC_SPRING_WRENCH,
+                     'load_cell': contract.TOPIC_LOAD_CELL_WRENCH}[source]
+            self._feedback_sub = self.create_subscription(
+                WrenchStamped, topic, lambda m: self._on_feedback(source, m), CONTROL_QOS)
+            self._feedback_source = source
+        needs_joints = cfg['mode'] == 'patient_in_control' and cfg['gravity_compensation']
+        if needs_joints and self._joints_sub is None:
+            self._joints_sub = self.create_subscription(
+                JointState, contract.TOPIC_JOINT_STATES, self._on_joint_states, CONTROL_QOS)
+        elif not needs_joints and self._joints_sub is not None:
+            self.destroy_subscription(self._joints_sub)
+            self._joints_sub = None
 
     def _describe(self) -> None:
         self._description.publish({**self.law.config, 'enabled': self.enabled})
@@ -114,6 +131,7 @@ class TorqueControllerNode(Node):
         enabled = changes.pop('enabled', None)
         if changes:
             self.law.configure(**changes)
+            self._subscribe_inputs()
         if enabled is not None and enabled != self.enabled:
             self.enabled = enabled
             if enabled:  # resume from rest: no stale integrator from before the pause

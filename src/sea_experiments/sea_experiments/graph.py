@@ -102,6 +102,21 @@ class NodeProcess:
     def log(self) -> str:
         return self.log_path.read_text(errors='replace') if self.log_path.exists() else ''
 
+    def realtime(self) -> bool:
+        """True if the process runs under SCHED_FIFO (see :attr:`Graph.rt_priority`)."""
+        try:
+            return os.sched_getscheduler(self.process.pid) == os.SCHED_FIFO
+        except OSError:
+            return False
+
+
+def _try_fifo(priority: int) -> None:
+    """In a child before exec: SCHED_FIFO at ``priority`` if the OS allows it."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except OSError:
+        pass  # normal scheduling
+
 
 @dataclass
 class Graph:
@@ -110,6 +125,11 @@ class Graph:
     log_dir: Path
     env: dict[str, str] = field(default_factory=lambda: dict(os.environ))
     nodes: dict[str, NodeProcess] = field(default_factory=dict)
+    rt_priority: int = 0
+    """SCHED_FIFO priority (1-99) for the processes started from now on, 0: normal
+    scheduling.  Set in the child before it runs, so every thread (DDS's too)
+    inherits it; where the OS refuses (no CAP_SYS_NICE, no rtprio limit) the
+    process runs with normal scheduling (:meth:`NodeProcess.realtime` says which)."""
 
     def start(self, name: str, package: str, executable: str,
               args: Sequence[str] = ()) -> NodeProcess:
@@ -118,8 +138,10 @@ class Graph:
         self.log_dir.mkdir(parents=True, exist_ok=True)
         log_path = self.log_dir / f'{name}.log'
         log = open(log_path, 'wb')  # noqa: SIM115 - owned by the process record
+        priority = self.rt_priority
         proc = subprocess.Popen([str(path), *args], stdout=log, stderr=subprocess.STDOUT,
-                                env=self.env, start_new_session=True)
+                                env=self.env, start_new_session=True,
+                                preexec_fn=(lambda: _try_fifo(priority)) if priority else None)
         node = NodeProcess(name, proc, log_path)
         self.nodes[name] = node
         return node
