@@ -127,11 +127,14 @@ def _start(graph: Graph, variant: Variant, clock_mode: str, rate_hz: float,
     graph.rt_priority = variant.rt_priority
     pinned = 'cpu' in variant.plant_node
     start_simulated_bench(graph, plant, clock_mode=clock_mode, control_rate_hz=rate_hz,
-                          plant_node=variant.plant_node, composite=variant.composite)
+                          plant_node=variant.plant_node, composite=variant.composite,
+                          armed=clock_mode == 'lockstep')
     if pinned:  # the rest of the bench on the other CPU
         for name, node in graph.nodes.items():
             if name != 'plant_sim':
                 os.sched_setaffinity(node.process.pid, {0})
+    if graph.rt_priority:  # the sequencer (and its recorder) below the loop
+        graph.rt_priority = max(1, graph.rt_priority - 20)
     return graph.start_bench('sequencer', ros_args({
         'experiment': experiment, 'use_sim_time': clock_mode == 'lockstep',
         'control_rate_hz': float(rate_hz), 'duration_s': float(duration_s),

@@ -45,15 +45,21 @@ def start_simulated_bench(graph: Graph, plant: PlantParams, *, clock_mode: str =
                           driver: Mapping[str, Any] | None = None,
                           control_rate_hz: float = contract.CONTROL_RATE_HZ_DEFAULT,
                           plant_node: Mapping[str, Any] | None = None,
-                          composite: bool = False) -> dict[str, Path]:
+                          composite: bool = False, armed: bool = True) -> dict[str, Path]:
     """Start plant_sim, hw_driver and torque_controller for ``plant``.
 
     ``plant_node`` adds ``plant_sim``'s own parameters (``publish_truth``,
     ``realtime_priority``, ``cpu`` ...).  ``composite`` runs the three nodes in one
     process (``sea_bench bench_nodes``: separate nodes on the same topics, one
-    executor) instead of three.  Returns the parameter files written (in
-    ``graph.log_dir``).
+    executor) instead of three.  ``armed=False`` starts the controller silent
+    (``enabled:=false``): the driver then stays INACTIVE, output cut, until the
+    sequencer enables the controller when the run starts, so nothing the start-up
+    does (discovery, the recorder's subscriptions) can starve a closed realtime
+    loop into a watchdog trip before the run.  Returns the parameter files
+    written (in ``graph.log_dir``).
     """
+    if not armed:
+        controller = {**(controller or {}), 'enabled': False}
     sim_time = clock_mode == 'lockstep'
     files = {
         'plant_sim': write_params_file(
