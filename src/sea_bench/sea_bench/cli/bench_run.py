@@ -1,9 +1,10 @@
 """``bench_run``: the main job — one experiment through the full ROS 2 graph.
 
 Starts the simulated bench as separate processes in lockstep (``plant_sim``,
-``hw_driver``, ``torque_controller``) and the ``sequencer`` (which records the
-run with its ``bag_recorder``), waits for the run to end, then analyses the
-bag and prints where it is and the headline figures.
+``hw_driver``, ``torque_controller``; ``--composite``: one process) and the
+``sequencer`` (which records the run with its ``bag_recorder``), waits for the
+run to end, then analyses the bag and prints where it is and the headline
+figures.  ``--realtime`` runs the same graph on the wall clock, as a real bench.
 
 Examples
 --------
@@ -44,6 +45,15 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--log-dir', default='log/bench_run')
     parser.add_argument('--domain-id', type=int, default=None)
     parser.add_argument('--no-analysis', action='store_true')
+    parser.add_argument('--realtime', action='store_true',
+                        help='run on the wall clock at the control rate, as a real bench '
+                        'does (plan time = wall time; needs a machine that holds the '
+                        'rate, see docs/real-bench.md), instead of lockstep')
+    parser.add_argument('--composite', action='store_true',
+                        help="the bench's three nodes in one process (bench_nodes)")
+    parser.add_argument('--rt-priority', type=int, default=0, metavar='N',
+                        help='SCHED_FIFO priority of the bench nodes where the OS allows '
+                        'it (0: normal scheduling)')
     return parser
 
 
@@ -64,9 +74,13 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.monotonic()
     try:
         with graph:
-            start_simulated_bench(graph, plant)
+            clock_mode = 'realtime' if args.realtime else 'lockstep'
+            graph.rt_priority = args.rt_priority
+            start_simulated_bench(graph, plant, clock_mode=clock_mode,
+                                  composite=args.composite, armed=not args.realtime)
+            graph.rt_priority = 0  # the sequencer and its recorder: below the loop
             seq = graph.start_bench('sequencer', ros_args({
-                'experiment': plan.name, 'use_sim_time': True,
+                'experiment': plan.name, 'use_sim_time': not args.realtime,
                 'bag_dir': str(Path(args.bag_dir).resolve()), **params}))
             shown = 0
             while seq.alive():
