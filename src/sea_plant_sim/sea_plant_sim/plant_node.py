@@ -211,6 +211,10 @@ class PlantSimNode(Node):
                 index += 1
                 self._publish()
                 self.answers.sent(self.plant.sample_index, time.monotonic_ns())
+            # behind, this loop never sleeps: hand the GIL to the executor thread
+            # (the raw commands) after every batch, or it starves and the set point
+            # freezes
+            time.sleep(0)
 
     def _step(self) -> None:
         self._sample = self.plant.step(self._setpoint_v, self._enable,
