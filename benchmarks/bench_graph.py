@@ -168,6 +168,7 @@ def run_realtime(variant: Variant, rate_hz: float, duration_s: float,
         'status': status,
         'samples_per_s': _number(plant, 'sample_rate_hz'),
         'samples': _number(plant, 'samples'),
+        'answered': _number(plant, 'answered'),
         'samples_late': _number(plant, 'samples_late'),
         'overruns': _number(plant, 'overruns'),
         'in_time_share': _number(plant, 'in_time_share'),
@@ -292,6 +293,12 @@ def _restart_watcher() -> Watcher:
 
 
 def _show_realtime(name: str, r: Mapping[str, Any]) -> None:
+    if not r['answered'] > 0:  # plant_sim counts answers within 100 periods only
+        print(f"realtime {name:10s} {r['samples_per_s']:8.1f} samples/s  NO sample answered "
+              f"within 100 periods; late samples {r['samples_late']:.0f}, overruns "
+              f"{r['overruns']:.0f}; watchdog trips {r['watchdog_trips']:.0f} "
+              f"({r['status']})", flush=True)
+        return
     print(f"realtime {name:10s} {r['samples_per_s']:8.1f} samples/s  in time "
           f"{100 * r['in_time_share']:6.2f} %  latency p50 {r['latency_p50_ms']:.2f} / p99 "
           f"{r['latency_p99_ms']:.2f} / max {r['latency_max_ms']:.1f} ms  late answers "
