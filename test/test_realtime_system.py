@@ -7,7 +7,9 @@ fault: no watchdog trip), at least 99 % of the plan's samples must have been
 answered within their period, as the bag itself shows (the answer delay the
 driver stamps on every ``/sea/raw/command``), and ``analyze`` must read the bag.
 
-Robust on a loaded 2-core CI machine: the node processes run under SCHED_FIFO
+Robust on a loaded 2-core CI machine: the three bench nodes run in one process
+(``bench_nodes``, the composite executable: no inter-process hop inside the
+loop), under SCHED_FIFO
 where the OS allows it (``Graph.rt_priority``; otherwise normal scheduling),
 250 Hz leaves 4 ms per period, and the in-time share is counted over the plan
 only.  The controller starts silent (``armed=False``): the driver keeps the
@@ -41,7 +43,7 @@ def test_realtime_run_at_250_hz_answers_in_time_and_analyses(graph, tmp_path):
     assert 8.0 <= plan.duration_s <= 14.0, plan.duration_s
     graph.rt_priority = 40
     start_simulated_bench(graph, bench.bench_plant('thesis_sim', plan), clock_mode='realtime',
-                          control_rate_hz=RATE_HZ, armed=False)
+                          control_rate_hz=RATE_HZ, armed=False, composite=True)
     graph.rt_priority = 0  # the sequencer and its recorder: normal scheduling, below the loop
     seq = graph.start_bench('sequencer', ros_args({
         'experiment': EXPERIMENT, 'use_sim_time': False, 'control_rate_hz': RATE_HZ,
