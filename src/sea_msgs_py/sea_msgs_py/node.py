@@ -30,7 +30,6 @@ refuses, with the schema's reason.
 
 from __future__ import annotations
 
-import gc
 import json
 import math
 import sys
@@ -232,8 +231,7 @@ def make_executor() -> rclpy.executors.Executor:
 def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = None) -> int:
     """Init rclpy, build the nodes, spin them in one executor until shutdown.
 
-    The executor is :func:`make_executor`'s; what was built before spinning is
-    frozen out of the garbage collector (``gc.freeze``).  A ``ValueError`` raised while a
+    The executor is :func:`make_executor`'s.  A ``ValueError`` raised while a
     node is built (a :class:`ParameterError`, or a core's own validation) is
     printed as one line on stderr and the process exits with status 2.
     """
@@ -249,11 +247,6 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
             return 2
         for node in nodes:
             executor.add_node(node)
-        # everything built so far (modules, numba, the nodes) lives until exit: keep
-        # it out of the garbage collector's full passes, which otherwise stop a
-        # control loop for milliseconds at a time
-        gc.collect()
-        gc.freeze()
         executor.spin()
     except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
         pass
