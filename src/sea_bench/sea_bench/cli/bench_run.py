@@ -1,9 +1,10 @@
 """``bench_run``: the main job, one experiment through the full ROS 2 graph.
 
 Starts the simulated bench as separate processes in lockstep (``plant_sim``,
-``hw_driver``, ``torque_controller``) and the ``sequencer`` (which records the
-run with its ``bag_recorder``), waits for the run to end, then analyses the
-bag and prints where it is and the headline figures.
+``hw_driver``, ``torque_controller``; ``--composite``: one process) and the
+``sequencer`` (which records the run with its ``bag_recorder``), waits for the
+run to end, then analyses the bag and prints where it is and the headline
+figures.  ``--realtime`` runs the same graph on the wall clock, as a real bench.
 
 Examples
 --------
@@ -68,6 +69,15 @@ def build_parser() -> argparse.ArgumentParser:
                         'machine)')
     parser.add_argument('--no-analysis', action='store_true',
                         help='record only; do not analyse the bag')
+    parser.add_argument('--realtime', action='store_true',
+                        help='run on the wall clock at the control rate, as a real bench '
+                        'does (plan time = wall time; needs a machine that holds the '
+                        'rate, see docs/real-bench.md), instead of lockstep')
+    parser.add_argument('--composite', action='store_true',
+                        help="the bench's three nodes in one process (bench_nodes)")
+    parser.add_argument('--rt-priority', type=int, default=0, metavar='N',
+                        help='SCHED_FIFO priority of the bench nodes where the OS allows '
+                        'it (0: normal scheduling)')
     return parser
 
 
@@ -88,9 +98,13 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.monotonic()
     try:
         with graph:
-            start_simulated_bench(graph, plant)
+            clock_mode = 'realtime' if args.realtime else 'lockstep'
+            graph.rt_priority = args.rt_priority
+            start_simulated_bench(graph, plant, clock_mode=clock_mode,
+                                  composite=args.composite, armed=not args.realtime)
+            graph.rt_priority = 0  # the sequencer and its recorder: below the loop
             seq = graph.start_bench('sequencer', ros_args(bench.sequencer_parameters(
-                plan.name, params, bag_dir=args.bag_dir)))
+                plan.name, params, clock_mode=clock_mode, bag_dir=args.bag_dir)))
             shown = 0
             while seq.alive():
                 time.sleep(1.0)
