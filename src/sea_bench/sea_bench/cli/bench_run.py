@@ -31,7 +31,12 @@ from sea_msgs_py.cli import ArgumentParser, CliError, fail, parse_assignments
 
 DEFAULT_EXPERIMENT = 'large_force_bandwidth'
 MAX_DOMAIN_ID = 232  # the largest ROS_DOMAIN_ID DDS allows on Linux
-DEFAULT_PARAMS = {'large_force_bandwidth': {'n_sines': 6, 'n_cycles': 10, 'settling_s': 1.0}}
+# The graph makes about 160 lockstep periods per wall second on a 2-core machine (see
+# benchmarks/bench_graph.py), so the main job's sweep is cut to 20.6 s of plan to stay
+# near 2.5 min: 5 lines (1-5 Hz, one past the 4 Hz requirement), 4 cycles each after a
+# 0.5 s settling, 0.5 s rests.  The thesis's sweep runs offline (`run_experiment`).
+DEFAULT_PARAMS = {'large_force_bandwidth': {'n_sines': 5, 'n_cycles': 4, 'settling_s': 0.5,
+                                            'rest_s': 0.5}}
 
 
 def _domain_id(text: str) -> int:
@@ -55,7 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
                         'path of a profile YAML (default thesis_sim)')
     parser.add_argument('--set', action='append', metavar='KEY=VALUE',
                         help='experiment parameter (repeatable); without any, the main '
-                        'job shortens the default sweep to 6 sines x 10 cycles')
+                        'job shortens the default sweep to 5 sines x 4 cycles, 20.6 s of plan')
     parser.add_argument('--plant-set', action='append', metavar='KEY=VALUE',
                         help='plant parameter override (repeatable), e.g. '
                         'fluid.air_fraction=0.02')
