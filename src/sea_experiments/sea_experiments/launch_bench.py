@@ -31,16 +31,34 @@ def write_params_file(path: Path, node_name: str, params: Mapping[str, Any]) -> 
 def start_simulated_bench(graph: Graph, plant: PlantParams, *, clock_mode: str = 'lockstep',
                           controller: Mapping[str, Any] | None = None,
                           driver: Mapping[str, Any] | None = None,
-                          control_rate_hz: float = contract.CONTROL_RATE_HZ_DEFAULT
-                          ) -> dict[str, Path]:
+                          control_rate_hz: float = contract.CONTROL_RATE_HZ_DEFAULT,
+                          plant_node: Mapping[str, Any] | None = None,
+                          composite: bool = False, armed: bool = True) -> dict[str, Path]:
     """Start plant_sim, hw_driver and torque_controller for ``plant``.
 
-    Returns the parameter files written (in ``graph.log_dir``).
+    ``plant_node`` adds ``plant_sim``'s own parameters (``publish_truth``,
+    ``realtime_priority``, ``cpu`` ...).  ``composite`` runs the three nodes in one
+    process (``sea_bench bench_nodes``: separate nodes on the same topics, one
+    executor) instead of three.  ``armed=False`` starts the controller silent
+    (``enabled:=false``): the driver then stays INACTIVE, output cut, until the
+    sequencer enables the controller when the run starts, so nothing the start-up
+    does (discovery, the recorder's subscriptions) can starve a closed realtime
+    loop into a watchdog trip before the run.  Returns the parameter files
+    written (in ``graph.log_dir``).
     """
+    if not armed:
+        controller = {**(controller or {}), 'enabled': False}
     parameters = bench.node_parameters(plant, clock_mode=clock_mode, controller=controller,
                                        driver=driver, control_rate_hz=control_rate_hz)
+    parameters['plant_sim'].update(plant_node or {})
     files = {name: write_params_file(graph.log_dir / f'{name}.yaml', name, values)
              for name, values in parameters.items()}
+    if composite:
+        args = ['--ros-args']
+        for path in files.values():
+            args += ['--params-file', str(path)]
+        graph.start('bench_nodes', 'sea_bench', 'bench_nodes', args)
+        return files
     for name, path in files.items():
         graph.start_bench(name, ros_args(params_file=path))
     return files

@@ -36,7 +36,7 @@ import os
 import re
 import sys
 import tempfile
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -309,28 +309,54 @@ def init_rclpy(args: list[str] | None = None, **kwargs: Any) -> None:
         sys.stderr.flush()
 
 
-def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
-    """Init rclpy, build the node, spin until shutdown; refuse bad input cleanly.
+EXECUTORS = ('single', 'events')
+"""``SEA_EXECUTOR``: ``single`` (rclpy's SingleThreadedExecutor, the default) or
+``events`` (``rclpy.experimental.EventsExecutor``)."""
 
-    Bad ROS arguments (:func:`init_rclpy`) and a ``ValueError`` raised while
-    the node is built (a :class:`ParameterError`, a core's own validation, a
-    parameter override of the wrong type) are printed as one line on stderr and
-    the process exits with status 2.
+
+def make_executor() -> rclpy.executors.Executor:
+    """The executor ``SEA_EXECUTOR`` names (:data:`EXECUTORS`; default ``single``)."""
+    name = os.environ.get('SEA_EXECUTOR', 'single') or 'single'
+    if name not in EXECUTORS:
+        raise ValueError(f"SEA_EXECUTOR={name!r}: one of {', '.join(EXECUTORS)}")
+    if name == 'events':
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor()
+    return rclpy.executors.SingleThreadedExecutor()
+
+
+def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = None) -> int:
+    """Init rclpy, build the nodes, spin them in one executor until shutdown.
+
+    The executor is :func:`make_executor`'s.  Bad ROS arguments (:func:`init_rclpy`)
+    and a ``ValueError`` raised while a node is built (a :class:`ParameterError`, a
+    core's own validation, a parameter override of the wrong type) are printed as one
+    line on stderr and the process exits with status 2.
     """
-    node = None
+    nodes: list[Node] = []
     try:
         try:
             init_rclpy(args)
-            node = factory()
+            executor = make_executor()
+            for factory in factories:
+                nodes.append(factory())
         except (ValueError, ParameterException) as exc:
             print(f'error: {exc}', file=sys.stderr, flush=True)
             return 2
-        rclpy.spin(node)
+        for node in nodes:
+            executor.add_node(node)
+        executor.spin()
     except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
         pass
     finally:
-        if node is not None:
+        for node in reversed(nodes):
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
     return 0
+
+
+def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
+    """:func:`run_nodes` for one node."""
+    return run_nodes([factory], args)

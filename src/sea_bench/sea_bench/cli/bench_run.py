@@ -1,9 +1,10 @@
 """``bench_run``: the main job, one experiment through the full ROS 2 graph.
 
 Starts the simulated bench as separate processes in lockstep (``plant_sim``,
-``hw_driver``, ``torque_controller``) and the ``sequencer`` (which records the
-run with its ``bag_recorder``), waits for the run to end, then analyses the
-bag and prints where it is and the headline figures.
+``hw_driver``, ``torque_controller``; ``--composite``: one process) and the
+``sequencer`` (which records the run with its ``bag_recorder``), waits for the
+run to end, then analyses the bag and prints where it is and the headline
+figures.  ``--realtime`` runs the same graph on the wall clock, as a real bench.
 
 Examples
 --------
@@ -30,7 +31,12 @@ from sea_msgs_py.cli import ArgumentParser, CliError, fail, parse_assignments
 
 DEFAULT_EXPERIMENT = 'large_force_bandwidth'
 MAX_DOMAIN_ID = 232  # the largest ROS_DOMAIN_ID DDS allows on Linux
-DEFAULT_PARAMS = {'large_force_bandwidth': {'n_sines': 6, 'n_cycles': 10, 'settling_s': 1.0}}
+# The graph makes about 160 lockstep periods per wall second on a 2-core machine (see
+# benchmarks/bench_graph.py), so the main job's sweep is cut to 20.6 s of plan to stay
+# near 2.5 min: 5 lines (1-5 Hz, one past the 4 Hz requirement), 4 cycles each after a
+# 0.5 s settling, 0.5 s rests.  The thesis's sweep runs offline (`run_experiment`).
+DEFAULT_PARAMS = {'large_force_bandwidth': {'n_sines': 5, 'n_cycles': 4, 'settling_s': 0.5,
+                                            'rest_s': 0.5}}
 
 
 def _domain_id(text: str) -> int:
@@ -54,7 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
                         'path of a profile YAML (default thesis_sim)')
     parser.add_argument('--set', action='append', metavar='KEY=VALUE',
                         help='experiment parameter (repeatable); without any, the main '
-                        'job shortens the default sweep to 6 sines x 10 cycles')
+                        'job shortens the default sweep to 5 sines x 4 cycles, 20.6 s of plan')
     parser.add_argument('--plant-set', action='append', metavar='KEY=VALUE',
                         help='plant parameter override (repeatable), e.g. '
                         'fluid.air_fraction=0.02')
@@ -68,6 +74,15 @@ def build_parser() -> argparse.ArgumentParser:
                         'machine)')
     parser.add_argument('--no-analysis', action='store_true',
                         help='record only; do not analyse the bag')
+    parser.add_argument('--realtime', action='store_true',
+                        help='run on the wall clock at the control rate, as a real bench '
+                        'does (plan time = wall time; needs a machine that holds the '
+                        'rate, see docs/real-bench.md), instead of lockstep')
+    parser.add_argument('--composite', action='store_true',
+                        help="the bench's three nodes in one process (bench_nodes)")
+    parser.add_argument('--rt-priority', type=int, default=0, metavar='N',
+                        help='SCHED_FIFO priority of the bench nodes where the OS allows '
+                        'it (0: normal scheduling)')
     return parser
 
 
@@ -88,9 +103,13 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.monotonic()
     try:
         with graph:
-            start_simulated_bench(graph, plant)
+            clock_mode = 'realtime' if args.realtime else 'lockstep'
+            graph.rt_priority = args.rt_priority
+            start_simulated_bench(graph, plant, clock_mode=clock_mode,
+                                  composite=args.composite, armed=not args.realtime)
+            graph.rt_priority = 0  # the sequencer and its recorder: below the loop
             seq = graph.start_bench('sequencer', ros_args(bench.sequencer_parameters(
-                plan.name, params, bag_dir=args.bag_dir)))
+                plan.name, params, clock_mode=clock_mode, bag_dir=args.bag_dir)))
             shown = 0
             while seq.alive():
                 time.sleep(1.0)
