@@ -194,6 +194,36 @@ def _draw_effect(name: str, rng: np.random.Generator, nominal: PlantParams, form
     if name == 'transport_delay':
         periods = int(rng.integers(2, 9))
         return TrueEffect(name, float(periods)), {}, periods, ''
+    # the effect forms added beyond the first library (issue 11.2), in their own laws
+    if name == 'orifice_leakage':
+        share = _log_uniform(rng, 0.02, 0.15)
+        return TrueEffect(name, share), {'pump.orifice_leakage_fraction': share}, 0, ''
+    if name == 'hose_compliance':
+        ratio = rng.uniform(0.3, 1.5)
+        over = {'lines.extra_volume_m3': v['lines.extra_volume_m3']
+                + ratio * nominal.line_volume_m3}
+        return TrueEffect(name, ratio), over, 0, ''
+    if name == 'spring_backlash':
+        play = _log_uniform(rng, 0.002, 0.01)
+        return TrueEffect(name, play), {'spring.backlash_rad': play}, 0, ''
+    if name == 'sensor_deadband':
+        band = _log_uniform(rng, 0.002, 0.01)
+        return TrueEffect(name, band), {'sensors.spring_encoder_deadband_rad': band}, 0, ''
+    if name == 'amplifier_gain':
+        gain = rng.uniform(0.75, 0.92) if rng.random() < 0.5 else rng.uniform(1.08, 1.25)
+        return (TrueEffect(name, gain), {'amplifier.gain_error': v['amplifier.gain_error'] * gain},
+                0, '')
+    if name == 'current_loop_lag':
+        hz = rng.uniform(8.0, 15.0)
+        return TrueEffect(name, hz), {'amplifier.current_loop_bandwidth_hz': hz}, 0, ''
+    if name == 'pump_mechanical_efficiency':
+        eta_m = rng.uniform(0.6, 0.85)
+        over = {'pump.total_efficiency': eta_m * v['pump.volumetric_efficiency']}
+        return TrueEffect(name, eta_m), over, 0, ''
+    if name == 'friction_stribeck':
+        scale = _log_uniform(rng, 0.2, 0.5) if rng.random() < 0.5 else _log_uniform(rng, 2.0, 5.0)
+        key = 'actuator.friction.breakaway_velocity_rad_s'
+        return TrueEffect(name, scale), {key: v[key] * scale}, 0, ''
     raise ValueError(f'no generator for candidate {name!r}')
 
 
@@ -204,9 +234,6 @@ OUT_OF_LIBRARY: dict[str, Callable[[np.random.Generator], tuple[dict[str, Any], 
     'supply_voltage': lambda rng: (
         {'amplifier.supply_voltage_v': float(rng.uniform(2.0, 4.0))},
         'low bridge supply: back-EMF limits the motor speed'),
-    'current_loop_lag': lambda rng: (
-        {'amplifier.current_loop_bandwidth_hz': float(rng.uniform(8.0, 15.0))},
-        'slow current loop (first-order lag, not a delay)'),
 }
 
 
