@@ -7,6 +7,10 @@ set -uo pipefail
 cd "$(dirname "$0")/.."
 source scripts/env.sh || exit 1
 rc=0
+# Settle the compiled-kernel cache in one process first: importing these checks the
+# cache against the sources and drops stale entries, which must not happen while the
+# parallel test processes below load the same entries.
+python -c 'import sea_plant_sim.params, sea_diagnosis.runner' || rc=$?
 rm -rf build/_system_tests
 colcon test --parallel-workers 2 --event-handlers console_direct- console_cohesion+ summary+ \
   --pytest-args -p no:cacheprovider || rc=$?
