@@ -398,6 +398,8 @@ def score_case(case: Case, dg: Diagnosis, period_ms: float = 1.0) -> dict[str, A
     out: dict[str, Any] = {'category': case.category, 'true': true}
     out['at_bound_terms'] = [s['name'] for s in dg.selected
                              if any(e.get('at_bound') for e in s['estimates'])]
+    out['held_gap_before'] = _held_gap(dg, after=False)
+    out['held_gap_after_final'] = _held_gap(dg, after=True)
     if case.category == 'control':
         out['false_claim'] = bool(selected)
         out['no_gap_reported'] = dg.verdict == NO_GAP
@@ -892,6 +894,13 @@ def run_other_case(case: Case, calibration: Calibration, *,
     train = [r.label for r, lab in zip(runs, plans) if lab in TRAIN]
     dg = diagnose(runs, calibration.model, train=train, options=options)
     scores = score_case(case, dg, runs[0].setup.control_period_s * 1e3)
+    floor = calibration.healthy_gap_calibrated
+    before = scores['held_gap_before']
+    removed = scores.get('held_gap_removed_true')
+    if floor is not None and removed is not None and before > floor:
+        # of the change since the healthy bench only (the form gap left by the
+        # calibration is not the case's effect)
+        scores['held_change_removed_true'] = removed * before / (before - floor)
     return CaseResult(case, dg.verdict, dg.selected_names(),
                       dg.selected_names()[0] if dg.selected else None, scores,
                       time.perf_counter() - t0, dg)
