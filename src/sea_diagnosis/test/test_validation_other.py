@@ -33,3 +33,19 @@ def test_delay_case_shifts_the_recorded_run_and_hides_the_bench(tmp_path) -> Non
               for lag in range(10)]
     assert int(np.argmin(misfit)) == delay.delay_periods
     assert misfit[delay.delay_periods] < 0.02 * np.ptp(base)
+
+
+def test_calibrated_profile_round_trips(tmp_path) -> None:
+    """A calibrated model written as a profile YAML loads back with the same values (the
+    form ``--model`` and ``--calibrated`` take)."""
+    from sea_diagnosis.validation import write_profile
+    from sea_plant_sim.params import load_profile
+
+    model = load_profile('as_built').with_overrides({'pump.volumetric_efficiency': 0.71,
+                                                     'pump.total_efficiency': 0.6,
+                                                     'fluid.air_fraction': 0.013})
+    path = write_profile(model, tmp_path / 'calibrated.yaml', comment='test\ncalibration')
+    back = load_profile(path)
+    assert back.values == model.values
+    assert back['pump.volumetric_efficiency'] == 0.71
+    assert back.values != load_profile('as_built').values
