@@ -13,9 +13,16 @@ the encoders' true counts per revolution, which a driver must be told), and its
 controller uses the nominal transmission ratio: an unmodelled effect does not
 announce itself in the calibration.
 
+Other-form benches (:func:`other_cases`): the independent emulator
+:mod:`sea_diagnosis.other_bench` (other friction, leakage, air and spring laws, a sensor
+dead band, backlash, hose compliance, amplifier faults, delay) behind the same driver and
+controller; its healthy runs are calibrated first (:func:`calibrate_on_healthy`) and each
+case is diagnosed against the calibrated model (:func:`run_other_case`).
+
 Run (documented in ``docs/diagnosis-validation.md``)::
 
-    python -m sea_diagnosis.validation --out validation_out --jobs 2
+    python -m sea_diagnosis.cli.diagnose_validation --out validation_out --jobs 2
+    python -m sea_diagnosis.cli.diagnose_validation --bench other --out validation_other
 
 Scores: top-1 identification (the first term selected is the drawn effect), all true
 effects of a combination in the selected set, parameter error of the true effect,
@@ -50,8 +57,9 @@ from .data import BenchRun, from_record, load_bag, setup_from_plan
 from .engine import EXPLAINED, NO_GAP, Diagnosis, DiagnosisOptions, default_progress, diagnose
 from .runner import simulate
 
-__all__ = ['EXPERIMENT_SET', 'Case', 'TrueEffect', 'draw_cases', 'generate_runs', 'run_case',
-           'score_case']
+__all__ = ['EXPERIMENT_SET', 'Calibration', 'Case', 'TrueEffect', 'calibrate_on_healthy',
+           'draw_cases', 'generate_other_runs', 'generate_runs', 'other_cases', 'run_case',
+           'run_other_case', 'score_case']
 
 NOMINAL = 'as_built'
 CONTROLLER = {'law': 'pd_ff', 'kp': 0.2, 'kd_s': 0.02}
