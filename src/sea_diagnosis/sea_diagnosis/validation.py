@@ -13,9 +13,16 @@ the encoders' true counts per revolution, which a driver must be told), and its
 controller uses the nominal transmission ratio: an unmodelled effect does not
 announce itself in the calibration.
 
+Other-form benches (:func:`other_cases`): the independent emulator
+:mod:`sea_diagnosis.other_bench` (other friction, leakage, air and spring laws, a sensor
+dead band, backlash, hose compliance, amplifier faults, delay) behind the same driver and
+controller; its healthy runs are calibrated first (:func:`calibrate_on_healthy`) and each
+case is diagnosed against the calibrated model (:func:`run_other_case`).
+
 Run (documented in ``docs/diagnosis-validation.md``)::
 
-    python -m sea_diagnosis.validation --out validation_out --jobs 2
+    python -m sea_diagnosis.cli.diagnose_validation --out validation_out --jobs 2
+    python -m sea_diagnosis.cli.diagnose_validation --bench other --out validation_other
 
 Scores: top-1 identification (the first term selected is the drawn effect), all true
 effects of a combination in the selected set, parameter error of the true effect,
@@ -50,8 +57,9 @@ from .data import BenchRun, from_record, load_bag, setup_from_plan
 from .engine import EXPLAINED, NO_GAP, Diagnosis, DiagnosisOptions, default_progress, diagnose
 from .runner import simulate
 
-__all__ = ['EXPERIMENT_SET', 'Case', 'TrueEffect', 'draw_cases', 'generate_runs', 'run_case',
-           'score_case']
+__all__ = ['EXPERIMENT_SET', 'Calibration', 'Case', 'TrueEffect', 'calibrate_on_healthy',
+           'draw_cases', 'generate_other_runs', 'generate_runs', 'other_cases', 'run_case',
+           'run_other_case', 'score_case']
 
 NOMINAL = 'as_built'
 CONTROLLER = {'law': 'pd_ff', 'kp': 0.2, 'kd_s': 0.02}
@@ -425,6 +433,8 @@ def score_case(case: Case, dg: Diagnosis, period_ms: float = 1.0) -> dict[str, A
     out: dict[str, Any] = {'category': case.category, 'true': true}
     out['at_bound_terms'] = [s['name'] for s in dg.selected
                              if any(e.get('at_bound') for e in s['estimates'])]
+    out['held_gap_before'] = _held_gap(dg, after=False)
+    out['held_gap_after_final'] = _held_gap(dg, after=True)
     if case.category == 'control':
         out['false_claim'] = bool(selected)
         out['no_gap_reported'] = dg.verdict == NO_GAP
@@ -919,6 +929,13 @@ def run_other_case(case: Case, calibration: Calibration, *,
     train = [r.label for r, lab in zip(runs, plans) if lab in TRAIN]
     dg = diagnose(runs, calibration.model, train=train, options=options)
     scores = score_case(case, dg, runs[0].setup.control_period_s * 1e3)
+    floor = calibration.healthy_gap_calibrated
+    before = scores['held_gap_before']
+    removed = scores.get('held_gap_removed_true')
+    if floor is not None and removed is not None and before > floor:
+        # of the change since the healthy bench only (the form gap left by the
+        # calibration is not the case's effect)
+        scores['held_change_removed_true'] = removed * before / (before - floor)
     return CaseResult(case, dg.verdict, dg.selected_names(),
                       dg.selected_names()[0] if dg.selected else None, scores,
                       time.perf_counter() - t0, dg)
