@@ -890,10 +890,15 @@ def calibrate_on_healthy(*, nominal: str = NOMINAL, bag_dir: str | Path | None =
                                  'is not installed')
             cal_mod = None
     if cal_mod is not None:
-        out = None if out_dir is None else Path(out_dir) / 'calibrated.yaml'
-        model = cal_mod.calibrate(runs, nominal, train=train, out=out, jobs=jobs)
-        how = f'calibrate on the healthy runs (seed {HEALTHY_SEED})'
-        terms: tuple[str, ...] = ()
+        # fitted on the training runs only: the held-out runs judge the calibration
+        calibrated = cal_mod.calibrate([r for r in runs if r.label in train], nominal,
+                                       jobs=jobs, progress=progress)
+        if out_dir is not None:
+            calibrated.write(Path(out_dir) / 'calibrated.yaml')
+        model = calibrated.params
+        how = f'calibrate on the healthy training runs (seed {HEALTHY_SEED})'
+        terms: tuple[str, ...] = tuple(
+            f'{e.name} at bound' for e in calibrated.estimates if e.at_bound)
     elif method == 'none':
         model, how, terms = nominal, f'none: diagnosed against {nominal}', ()
     else:
@@ -902,7 +907,7 @@ def calibrate_on_healthy(*, nominal: str = NOMINAL, bag_dir: str | Path | None =
         how = (f'interim: the healthy runs (seed {HEALTHY_SEED}) diagnosed against {nominal}, '
                'selected terms folded in' + (f' ({"; ".join(terms)})' if terms else
                                              ' (none selected)'))
-    if out_dir is not None and isinstance(model, PlantParams):
+    if out_dir is not None and isinstance(model, PlantParams) and cal_mod is None:
         write_profile(model, Path(out_dir) / 'calibrated.yaml', nominal, how)
     if model is nominal:
         gap_cal = gap_nominal
