@@ -9,10 +9,16 @@ YAML plus overrides) and returns a :class:`Diagnosis`:
 2. **Nominal.**  Every run is re-simulated with the nominal model and the recorded
    inputs; the comparison gives the gap per signal and run, its effective sample count
    and the where-analysis (:mod:`.locate`).  No significant gap -> stop and say so.
-3. **Candidates, one at a time** (in parallel): each fitted on the training runs
-   (:mod:`.fitting`), then evaluated on the held-out runs: gap before/after (excess
-   cost, load-cell NRMSE, RMS gain error, phase error).  Ranked by the share of the
-   held-out gap they remove.
+3. **Candidates, one at a time** (in parallel).  First a *screening*: every candidate
+   scored on the training runs at a few points of its range (:data:`SCREEN_U_1D`,
+   :data:`SCREEN_U_2D`, its no-effect value and the values read off the data: 3 to 7
+   simulations per run instead of about 25).  The ``screen_keep`` best by screened
+   ΔBIC are fitted fully, plus every other one whose screened ΔBIC is negative and within
+   ``screen_margin`` of the last one kept (the coarse scan cannot tell those apart).  The
+   screened points seed the full fit (none is simulated twice).  Each candidate kept is
+   fitted on the training runs (:mod:`.fitting`), then evaluated on the held-out runs:
+   gap before/after (excess cost, load-cell NRMSE, RMS gain error, phase error).
+   Ranked by the share of the held-out gap they remove.
 4. **Forward selection.**  The best candidate that earns its place is added: ``ΔBIC <=
    -bic_threshold`` on the training runs *and* at least ``min_step_gain`` of the
    current held-out gap removed.  The remaining candidates are refitted on top of the
@@ -52,7 +58,7 @@ from sea_plant_sim.params import PlantParams, load_profile, profile_calibration
 
 from . import candidates as cand_lib
 from .ambiguity import separating_experiments
-from .candidates import Model, build_model, get_candidate
+from .candidates import Model, build_model, get_candidate, nominal_values
 from .compare import (
     CHAIN,
     OBJECTIVE_WEIGHTS,
@@ -81,6 +87,11 @@ EXPLAINED = 'explained'
 PARTIAL = 'partially_explained'
 UNEXPLAINED = 'unexplained'
 AMBIGUOUS = 'ambiguous'
+SCREEN_U_1D = (0.2, 0.5, 0.8)
+"""Unit coordinates of a one-parameter candidate's screening (points of the default
+11-point grid of the full fit, so they are reused there)."""
+SCREEN_U_2D = ((0.25, 0.25), (0.25, 0.75), (0.75, 0.25), (0.75, 0.75), (0.5, 0.5))
+"""Unit coordinates of a two-parameter candidate's screening (points of the 5 x 5 grid)."""
 AMBIGUITY_GAIN = 0.10
 """Two candidates explain a residual 'about equally' when their held-out gap removed
 differs by less than this (NRMSE scale) and their BIC by less than ``bic_threshold``."""
@@ -99,6 +110,8 @@ class DiagnosisOptions:
     gap_tol: float = 0.03
     explained_fraction: float = 0.90
     grid_points: int = 11
+    screen_keep: int = 6
+    screen_margin: float = 20.0
     refit: bool = True
     components_first: bool = False
     ambiguity: bool = True
@@ -112,6 +125,9 @@ class DiagnosisOptions:
             raise DiagnosisError(f'max_terms: must be >= 1, got {self.max_terms}')
         if not 0.0 < self.gap_tol < 1.0:
             raise DiagnosisError(f'gap_tol: must lie in (0, 1), got {self.gap_tol}')
+        if self.screen_keep < 0:
+            raise DiagnosisError(f'screen_keep: must be >= 0 (0: no screening), got '
+                                 f'{self.screen_keep}')
         if self.grid_points < 3:
             raise DiagnosisError(f'grid_points: must be >= 3, got {self.grid_points}')
 
@@ -369,8 +385,75 @@ def _model_lc(sig: Mapping[str, np.ndarray], n: int) -> np.ndarray:
 _CTX: _Context | None = None
 
 
-def _fit_task(args: tuple[str, tuple, int]) -> CandidateFit:
+@dataclass
+class Screening:
+    """A candidate's cheap score: the best of a few points on the training runs."""
+
+    name: str
+    values: tuple[float, ...]
+    delta_bic: float
+    seen: dict[tuple[float, ...], tuple[float, tuple[float, ...]]]
+    wall_s: float
+
+    def to_dict(self) -> dict:
+        return {'name': self.name, 'values': list(self.values), 'delta_bic': self.delta_bic,
+                'n_evaluations': len(self.seen), 'wall_s': self.wall_s}
+
+
+def _screen_task(args: tuple[str, tuple, int]) -> Screening:
+    """Score candidate ``name`` at its screening points (module docstring, step 3)."""
     name, base_terms, position = args
+    ctx = _CTX
+    assert ctx is not None
+    t0 = time.perf_counter()
+    cand = get_candidate(name)
+    terms = list(base_terms)
+    before = build_model(ctx.nominal, terms[:position], ctx.cand_ctx).params
+    defs = cand.param_defs(ctx.cand_ctx)
+    points: list[tuple[float, ...]] = []
+    none_values = nominal_values(cand, before, ctx.cand_ctx)
+    if all(math.isfinite(v) and d.lower <= v <= d.upper for v, d in zip(none_values, defs)):
+        points.append(tuple(float(v) for v in none_values))
+    grid = [(u,) for u in SCREEN_U_1D] if len(defs) == 1 else list(SCREEN_U_2D)
+    points += [tuple(d.from_unit(u) for d, u in zip(defs, us)) for us in grid]
+    points += [tuple(float(x) for x in h)
+               for h in cand.hints([ctx.runs[i] for i in ctx.train], ctx.cand_ctx)
+               if all(d.lower <= x <= d.upper for d, x in zip(defs, h))]
+    seen: dict[tuple[float, ...], tuple[float, tuple[float, ...]]] = {}
+    for values in points:
+        key = tuple(round(v, 12) for v in values)
+        if key not in seen:
+            new = terms[:position] + [(name, values)] + terms[position:]
+            seen[key] = ctx.neg2ll(build_model(ctx.nominal, new, ctx.cand_ctx), ctx.train)
+    best = min(seen, key=lambda k: seen[k][0])
+    base_score, _ = ctx.neg2ll(build_model(ctx.nominal, terms, ctx.cand_ctx), ctx.train)
+    log_n = math.log(max(sum(ctx.n_eff[i] for i in ctx.train), 2.0))
+    delta = seen[best][0] - base_score + len(defs) * log_n
+    return Screening(name, best, float(delta), seen, time.perf_counter() - t0)
+
+
+def _screen(pool: _Pool, ctx: _Context, opts: DiagnosisOptions, terms: Terms,
+            names: Sequence[str], say: Callable[[str], None]
+            ) -> tuple[list[str], dict[str, Screening]]:
+    """The candidates worth a full fit on top of ``terms`` and every screening.
+
+    All of ``names`` when there are no more than ``screen_keep`` (or screening is off).
+    """
+    if opts.screen_keep == 0 or len(names) <= opts.screen_keep:
+        return list(names), {}
+    screens = pool.map(_screen_task, [(n, tuple(terms), len(terms)) for n in names])
+    screens.sort(key=lambda sc: sc.delta_bic)
+    cut = screens[opts.screen_keep - 1].delta_bic
+    keep = [sc.name for k, sc in enumerate(screens) if k < opts.screen_keep
+            or (sc.delta_bic < 0.0 and sc.delta_bic <= cut + opts.screen_margin)]
+    say(f'  screening: {len(keep)} of {len(names)} kept for the full fit (' + ', '.join(
+        f'{sc.name} {sc.delta_bic:+.0f}' for sc in screens) + ')')
+    return [n for n in names if n in keep], {sc.name: sc for sc in screens}
+
+
+def _fit_task(args: tuple) -> CandidateFit:
+    name, base_terms, position = args[:3]
+    seen = args[3] if len(args) > 3 else None
     ctx = _CTX
     assert ctx is not None
     t0 = time.perf_counter()
@@ -399,7 +482,7 @@ def _fit_task(args: tuple[str, tuple, int]) -> CandidateFit:
     hints = cand.hints([ctx.runs[i] for i in ctx.train], ctx.cand_ctx)
     outcome: FitOutcome = fit_parameters(cand, ctx.cand_ctx, before, evaluate,
                                          grid_points=ctx.options.grid_points, hints=hints,
-                                         likelihood_scale=scale_at)
+                                         likelihood_scale=scale_at, seen=seen)
     model = with_values(outcome.values)
     base_score, _ = ctx.neg2ll(base_model, ctx.train)
     n_total = sum(ctx.n_eff[i] for i in ctx.train)
@@ -652,8 +735,11 @@ def _forward_selection(pool: _Pool, ctx: _Context, opts: DiagnosisOptions,
             step += 1
             say(f'step {step}: fitting {len(remaining)} candidate(s) on top of '
                 f'{Model(ctx.nominal, 0, tuple(terms)).label}')
-            fits = pool.map(_fit_task, [(n, tuple(terms), len(terms)) for n in remaining],
-                            _reporter(say, len(remaining)))
+            to_fit, screens = _screen(pool, ctx, opts, terms, remaining, say)
+            fits = pool.map(_fit_task, [(n, tuple(terms), len(terms),
+                                         screens[n].seen if n in screens else None)
+                                        for n in to_fit],
+                            _reporter(say, len(to_fit)))
             held_significant = current_eval.overall_excess_nrmse(held_lab) > opts.gap_tol
 
             def gain(f: CandidateFit, sig: bool = held_significant) -> float:
@@ -674,6 +760,8 @@ def _forward_selection(pool: _Pool, ctx: _Context, opts: DiagnosisOptions,
                       'held_gap_before': current_eval.excess(held_lab),
                       'ranked_by': 'held-out' if held_significant else 'training',
                       'fits': [_fit_row(f) for f in fits],
+                      'screened_out': [screens[n].to_dict() for n in remaining
+                                       if n not in to_fit],
                       'accepted': eligible[0].name if eligible else None}
             steps.append(record)
             if eligible:

@@ -217,7 +217,8 @@ def _interval_2d(memo: _Memo, defs: Sequence[ParamDef], values: Sequence[float],
 def fit_parameters(candidate: Candidate, ctx: CandidateContext, base_params: object,
                    evaluate: Evaluator, *, grid_points: int = 11,
                    hints: Sequence[tuple[float, ...]] = (),
-                   likelihood_scale: float | Callable[[tuple[float, ...]], float] = 1.0
+                   likelihood_scale: float | Callable[[tuple[float, ...]], float] = 1.0,
+                   seen: dict[tuple[float, ...], tuple[float, tuple[float, ...]]] | None = None
                    ) -> FitOutcome:
     """Bounded search of ``candidate``'s parameters (see the module docstring).
 
@@ -235,9 +236,14 @@ def fit_parameters(candidate: Candidate, ctx: CandidateContext, base_params: obj
         Factor from the search's ``-2 ln L`` (nominal effective samples) to the one the
         uncertainty uses (effective samples of the fitted residual), or a function of
         the best values that returns it.
+    seen
+        Evaluations already made (values rounded to 12 digits -> the evaluator's
+        result, e.g. a screening's), reused instead of simulated again.
     """
     defs = candidate.param_defs(ctx)
     memo = _Memo(evaluate, defs)
+    if seen:
+        memo.seen.update(seen)
     none_values = nominal_values(candidate, base_params, ctx)  # type: ignore[arg-type]
     if all(math.isfinite(v) and d.lower <= v <= d.upper for v, d in zip(none_values, defs)):
         memo.at_values(tuple(float(v) for v in none_values))
