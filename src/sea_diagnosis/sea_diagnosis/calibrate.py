@@ -24,7 +24,9 @@ run, after a scan of the set-point delay in whole control periods:
   ``b``'s residual), one sigma mapped back to the parameter's unit (an interval,
   asymmetric on a log scale); a parameter the runs do not determine (singular
   direction) gets no interval and is reported as such;
-* a value on a bound is flagged ``at_bound``: the true value may lie beyond it.
+* a value on a bound is flagged ``at_bound``: the true value may lie beyond it; except
+  a value on a lower bound of 0, the physical "off" of an additive effect (orifice
+  leakage 0): reported as ``not present (0)`` (``absent``), a finding, not a clipped fit.
 
 The result, :class:`CalibratedProfile`, writes a profile YAML (``base`` + the fitted
 overrides + a ``calibration`` section with provenance, estimates and the gap left) that
@@ -183,9 +185,14 @@ class CalEstimate:
     at_bound: bool
     lower: float
     upper: float
+    absent: bool = False
+    """On a lower bound of 0, the effect's physical "off": not present, not clipped."""
 
     def text(self) -> str:
         unit = '' if self.unit in ('-', '') else f' {self.unit}'
+        if self.absent:
+            return f'not present ({self.value:.4g})' + (
+                f' (1σ up to {self.high:.4g}{unit})' if self.high is not None else '')
         s = f'{self.value:.4g}{unit}'
         s += (f' (1σ {self.low:.4g} … {self.high:.4g})' if self.low is not None
               and self.high is not None else ' (not determined by these runs)')
@@ -198,7 +205,7 @@ class CalEstimate:
                  else None)
         return {'name': self.name, 'unit': self.unit, 'value': self.value, 'low': self.low,
                 'high': self.high, 'sigma': sigma, 'at_bound': self.at_bound,
-                'bounds': [self.lower, self.upper]}
+                'absent': self.absent, 'bounds': [self.lower, self.upper]}
 
 
 @dataclass
@@ -233,6 +240,7 @@ class CalibratedProfile:
             'analysis_band_hz': self.f_c_hz, 'delay_periods': self.delay_periods,
             'estimates': [e.to_dict() for e in self.estimates],
             'at_bound': [e.name for e in self.estimates if e.at_bound],
+            'not_present': [e.name for e in self.estimates if e.absent],
             'gap_model_vs_healthy_bench': {'before': self.gap_before, 'after': self.gap_after},
             'n_evaluations': self.n_evaluations, 'wall_s': self.wall_s,
         })
@@ -521,14 +529,15 @@ def _estimates(ctx: _Ctx, u: np.ndarray, a_full: np.ndarray,
     for j, cp in enumerate(ctx.params):
         d = cp.pdef
         val = d.from_unit(u[j])
-        at_bound = u[j] <= 1e-3 or u[j] >= 1.0 - 1e-3
+        absent = d.lower == 0.0 and u[j] <= 1e-3
+        at_bound = not absent and (u[j] <= 1e-3 or u[j] >= 1.0 - 1e-3)
         s = math.sqrt(max(cov[j, j], 0.0))
         if undetermined[j] or s >= 1.0:
             lo = hi = None
         else:
             lo, hi = _from_unit_open(d, u[j] - s), _from_unit_open(d, u[j] + s)
         out.append(CalEstimate(d.name, d.unit, float(val), lo, hi, bool(at_bound),
-                               d.lower, d.upper))
+                               d.lower, d.upper, bool(absent)))
     return out
 
 

@@ -23,6 +23,10 @@ Uncertainty: a quadratic fitted to ``-2 ln L`` over the evaluated points nearest
 optimum gives the curvature; one standard deviation is where ``-2 ln L`` rises by 1
 (``sigma_u = sqrt(2 / F''(u))``), mapped back to the parameter (an interval, asymmetric on
 a log scale).  A flat or non-convex objective gives no uncertainty (reported as such).
+
+A value on a bound is flagged ``at_bound`` (the true value may lie beyond it), except on
+a lower bound that is the candidate's no-effect value (spring softening, backlash or a
+delay of 0): that is reported as ``not present (0)``, a finding, not a clipped fit.
 """
 
 from __future__ import annotations
@@ -58,6 +62,9 @@ class ParamEstimate:
     low: float | None
     high: float | None
     at_bound: bool
+    absent: bool = False
+    """The value is the lower bound *and* the candidate's no-effect value (a leakage or
+    a delay of 0): the effect is not present, which is a finding, not a clipped fit."""
 
     @property
     def sigma(self) -> float | None:
@@ -70,13 +77,16 @@ class ParamEstimate:
         unit = '' if self.unit in ('-', '') else f' {self.unit}'
         if self.unit == 'x':
             unit = ' x'
+        if self.absent:
+            return f'not present ({self.value:.4g})'
         if self.sigma is None:
             return f'{self.value:.4g}{unit} (uncertainty not determined)'
         return f'{self.value:.4g}{unit} (1σ {self.low:.4g} … {self.high:.4g})'
 
     def to_dict(self) -> dict:
         return {'name': self.name, 'unit': self.unit, 'value': self.value, 'low': self.low,
-                'high': self.high, 'sigma': self.sigma, 'at_bound': self.at_bound}
+                'high': self.high, 'sigma': self.sigma, 'at_bound': self.at_bound,
+                'absent': self.absent}
 
 
 @dataclass
@@ -275,10 +285,11 @@ def fit_parameters(candidate: Candidate, ctx: CandidateContext, base_params: obj
     else:
         intervals = _interval_2d(memo, defs, values, likelihood_scale)
     estimates = []
-    for d, v, (lo, hi) in zip(defs, values, intervals):
+    for d, v, v_none, (lo, hi) in zip(defs, values, none_values, intervals):
         tol = 1e-6 * (d.upper - d.lower)
-        at_bound = abs(v - d.lower) <= tol or abs(v - d.upper) <= tol
-        estimates.append(ParamEstimate(d.name, d.unit, float(v), lo, hi, at_bound))
+        absent = abs(v - d.lower) <= tol and math.isfinite(v_none) and abs(v_none - d.lower) <= tol
+        at_bound = not absent and (abs(v - d.lower) <= tol or abs(v - d.upper) <= tol)
+        estimates.append(ParamEstimate(d.name, d.unit, float(v), lo, hi, at_bound, absent))
     evaluations = [(k, s) for k, (s, _) in memo.seen.items()]
     return FitOutcome(tuple(float(v) for v in values), units, float(score), tuple(costs),
                       tuple(estimates), evaluations)

@@ -69,6 +69,23 @@ def test_value_on_a_bound_is_flagged(runs):
     assert 'amplifier_gain_error' in cal.calibration_section()['at_bound']
 
 
+def test_orifice_leakage_of_zero_is_not_present_not_at_bound(runs):
+    """The bench has no turbulent leakage; its lower bound 0 is the physical 'off': the
+    fit ends there and reports it as not present, not as a clipped fit."""
+    base = load_profile('as_built')
+    assert float(base['pump.orifice_leakage_fraction']) == 0.0
+    by_name = {cp.name: cp for cp in default_parameters(base)}
+    cal = calibrate(runs, 'as_built', parameters=_two(base) + [
+        by_name['orifice_leakage_fraction']], jobs=1, fit_delay=False)
+    e = cal.estimate('orifice_leakage_fraction')
+    assert e.value <= 1e-3 * e.upper
+    assert e.absent and not e.at_bound
+    assert e.text().startswith('not present (0')
+    section = cal.calibration_section()
+    assert 'orifice_leakage_fraction' in section['not_present']
+    assert 'orifice_leakage_fraction' not in section['at_bound']
+
+
 def test_pump_efficiencies_split_into_laminar_leakage_and_mechanical_efficiency():
     """eta_v and eta_m fitted apart set the total efficiency as their product."""
     from sea_diagnosis.calibrate import overrides_for

@@ -1,0 +1,46 @@
+"""Fitting: a value on a bound is a clipped fit, except on a lower bound that is the
+candidate's no-effect value, which means 'not present'."""
+
+from __future__ import annotations
+
+from sea_diagnosis.candidates import context_from, get_candidate
+from sea_diagnosis.fitting import fit_parameters
+from sea_plant_sim.params import load_profile
+
+CTX = context_from([150.0], [0.05], 0.001)
+BASE = load_profile('as_built')
+
+
+def _quadratic(best: float):
+    """-2 ln L of a parabola in the value with its minimum at ``best`` (may lie outside)."""
+    def evaluate(values):
+        j = 1.0 + (values[0] - best) ** 2
+        return 100.0 * j, (j,)
+    return evaluate
+
+
+def test_lower_bound_at_the_no_effect_value_is_not_present():
+    """Softening 0 is the spring without the effect: a minimum below 0 ends at 0 and
+    reads 'not present (0)', not 'at bound'."""
+    assert float(BASE['spring.softening_per_rad']) == 0.0
+    out = fit_parameters(get_candidate('spring_softening'), CTX, BASE, _quadratic(-0.3))
+    (e,) = out.estimates
+    assert e.value == 0.0
+    assert e.absent and not e.at_bound
+    assert e.text() == 'not present (0)'
+
+
+def test_lower_bound_away_from_the_no_effect_value_is_at_bound():
+    """A gain factor's lower bound 0.5 is not 'no effect' (1.0 is): a minimum below it
+    is a clipped fit, flagged at the bound."""
+    out = fit_parameters(get_candidate('amplifier_gain'), CTX, BASE, _quadratic(0.2))
+    (e,) = out.estimates
+    assert abs(e.value - 0.5) < 1e-3
+    assert e.at_bound and not e.absent
+
+
+def test_a_fit_inside_the_range_is_neither():
+    out = fit_parameters(get_candidate('amplifier_gain'), CTX, BASE, _quadratic(0.8))
+    (e,) = out.estimates
+    assert abs(e.value - 0.8) < 0.01
+    assert not e.at_bound and not e.absent
