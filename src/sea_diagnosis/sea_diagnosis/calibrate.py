@@ -191,8 +191,9 @@ class CalEstimate:
     def text(self) -> str:
         unit = '' if self.unit in ('-', '') else f' {self.unit}'
         if self.absent:
-            return f'not present ({self.value:.4g})' + (
-                f' (1σ up to {self.high:.4g}{unit})' if self.high is not None else '')
+            fit = f': fit {self.value:.4g}' if self.value != 0.0 else ''
+            up = f', 1σ up to {self.high:.4g}{unit}' if self.high is not None else ''
+            return f'not present (0{fit}{up})'
         s = f'{self.value:.4g}{unit}'
         s += (f' (1σ {self.low:.4g} … {self.high:.4g})' if self.low is not None
               and self.high is not None else ' (not determined by these runs)')
