@@ -15,9 +15,10 @@ Timed:
 
 The last line is the headline: budgets / measured for both.
 
-Measured (2 cores, load average 6-9 from other jobs on the machine): calibration 118 s
-(worst excess NRMSE 0.393 -> 0.003), diagnosis 44 s with the candidate screening
-(explained by entrained_air; 161 s before the screening, at load average ~20).
+Measured twice (2 cores, load average 6-9 from other jobs on the machine): calibration
+118 s and 84 s (worst excess NRMSE 0.393 -> 0.003), diagnosis 44 s and 23 s with the
+candidate screening (explained by entrained_air; 161 s before the screening, at load
+average ~20).
 
 Run: ``python benchmarks/bench_calibrate.py`` after ``source scripts/env.sh``.
 """
