@@ -227,6 +227,11 @@ def diagnosis_markdown(dg: Diagnosis, figures: Sequence[str] = ()) -> str:
                                'ΔBIC train', 'held-out gap removed', 'held-out load-cell NRMSE',
                                'held-out RMS gain error dB', 'held-out RMS phase error deg'],
                               rows), '']
+        out = dg.steps[0].get('screened_out', []) if dg.steps else []
+        if out:
+            md += ['Screened out before the full fit (best screened ΔBIC of a few points, '
+                   'docs/diagnosis.md §6): ' + ', '.join(
+                       f'{r["name"]} ({r["delta_bic"]:+.0f})' for r in out) + '.', '']
         md += ['### Forward selection', '']
         for st in dg.steps:
             base = ' + '.join(t[0] for t in st['base']) or 'nominal'
