@@ -25,6 +25,7 @@ from bench_probe import series
 from test_driver_reset import TRACK_NM, ResetProbe, mean_spring_after
 
 from sea_experiments import bench
+from sea_experiments.graph import ros_args
 from sea_experiments.launch_bench import start_simulated_bench
 
 SENSOR_TIMEOUT_S = 0.5
@@ -97,3 +98,82 @@ def test_stale_sensors_fault_resets_once_the_stream_is_back(graph, probe):
     assert_resumes(probe, probe.t_clock_ns)
     graph.check_alive()
     assert graph.nodes['hw_driver'].log().count('FAULT latched') == 1
+
+
+def step_trips(probe: ResetProbe, words: str, over) -> tuple[int, int]:
+    """Step the reference to 40 N·m until the ``words`` fault; the cut is in that sample.
+
+    ``over(p_pa)``: which recorded line pressures violate the limit.  Returns the stamp
+    of the first violating sample and the number of refused resets (with the reference
+    back at ``TRACK_NM``) before the one that succeeded.
+    """
+    probe.target_nm = 40.0
+    fault = probe.wait_fault(words)
+    print(f'{words}: {fault}')
+    stamps = []
+    for pairs in (probe.pressure_a, probe.pressure_b):
+        t, p = series(pairs)
+        if over(p).any():
+            stamps.append(int(round(t[np.argmax(over(p))] * 1e9)))
+    over_ns = min(stamps)
+    cut = [(s, v, e) for s, v, e in probe.raw_cmd if s >= over_ns]
+    assert cut[0][0] == over_ns and cut[0][1] == 0.0 and cut[0][2] == 0.0, cut[:3]
+    refusals = 0
+    first = probe.reset()  # at once: the line pressure is still high
+    if not first.success:
+        refusals += 1
+        assert words in first.message, first.message
+    probe.target_nm = TRACK_NM
+    # held cut, nothing by itself; the controller's integrator unwinds meanwhile, so the
+    # restart does not overshoot into the limit again
+    probe.settle(0.8)
+    assert all(e == 0.0 for e in probe.enabled_after(over_ns))
+    if not first.success:
+        for _ in range(100):
+            answer = probe.reset()
+            if answer.success:
+                break
+            refusals += 1
+            assert words in answer.message or 'motor command' in answer.message, \
+                answer.message
+            probe.settle(0.1)
+        assert answer.success, answer.message
+    return over_ns, refusals
+
+
+PRESSURE_LIMIT_PA = 14e5
+"""Absolute; the lines hold about 9 bar at 10 N·m and well above 14 bar at 40 N·m."""
+
+
+def test_nan_command_and_pressure_limit_faults_reset_through_the_service(graph, probe):
+    plant = bench.bench_plant('thesis_sim', overrides={'output.mode': 'fixed'})
+    files = start_simulated_bench(graph, plant, controller=CONTROLLER,
+                                  driver={'pressure_limit_pa': PRESSURE_LIMIT_PA})
+    probe.settle(1.0, timeout_s=150)
+    assert probe.fault() == ''
+    assert mean_spring_after(probe, 0.6, 1.0) == pytest.approx(TRACK_NM, abs=3.0)
+
+    # ---- pressure limit
+    over_ns, refusals = step_trips(probe, 'line pressure', lambda p: p > PRESSURE_LIMIT_PA)
+    print(f'pressure limit: {refusals} resets refused')
+    assert refusals >= 1
+    assert_resumes(probe, probe.t_clock_ns)
+
+    # ---- NaN command: a NaN reference poisons the controller, which commands NaN
+    probe.target_nm = float('nan')
+    fault = probe.wait_fault('motor command is nan')
+    nan_ns = probe.t_clock_ns
+    probe.target_nm = TRACK_NM
+    probe.settle(0.5)  # the controller's state stays NaN: every reset is refused
+    refused = probe.reset()
+    assert not refused.success and 'motor command is nan' in refused.message, refused.message
+    assert all(e == 0.0 for e in probe.enabled_after(nan_ns))
+    # a restarted controller commands finite torques: the condition clears
+    graph.nodes['torque_controller'].kill()
+    graph.start_bench('torque_controller', ros_args(params_file=files['torque_controller']))
+    assert probe.spin_until(lambda: probe.reset().success, timeout_s=60), \
+        'reset never succeeded after the controller came back'
+    print(f'NaN command: {fault}')
+    assert_resumes(probe, probe.t_clock_ns)
+    graph.check_alive()
+    assert graph.nodes['hw_driver'].log().count('FAULT latched') == 2
