@@ -7,10 +7,18 @@ this test process publishes the torque reference and calls ``/sea/driver/reset``
 * **stale sensors**: the plant_sim process is stopped (SIGSTOP) so no raw sample comes;
   after ``sensor_timeout_s`` of wall time the driver latches, the reset is refused while
   the stream is paused, and after SIGCONT the reset succeeds and the spring tracks again.
+* **sensor fault** (the driver's ``signal_limit_v`` lowered so a healthy pressure
+  transducer reads out of range at 40 N·m, same graph): as the pressure limit below.
 * **pressure limit** (the driver's ``pressure_limit_pa`` lowered between the line
   pressure of a 10 N·m and of a 40 N·m spring torque): a 40 N·m step trips it, the
   output is cut in that very sample; with the reference back at 10 N·m the reset is
   refused while the pressure stays high, then succeeds and the spring tracks 10 N·m.
+* **NaN command** (same graph): a NaN reference makes the controller command NaN; the
+  output is cut, the reset refused while it does (its state stays NaN, also with a
+  finite reference); a restarted controller commands finite torques, the reset
+  succeeds and the spring tracks 10 N·m.
+
+Two graphs; on a loaded 2-core machine the module takes about two to three minutes.
 """
 
 from __future__ import annotations
@@ -27,8 +35,12 @@ from test_driver_reset import TRACK_NM, ResetProbe, mean_spring_after
 from sea_experiments import bench
 from sea_experiments.graph import ros_args
 from sea_experiments.launch_bench import start_simulated_bench
+from sea_msgs_py import datasheet
 
 SENSOR_TIMEOUT_S = 0.5
+SIGNAL_LIMIT_V = 2.3
+"""The analog range lowered so a healthy pressure transducer reads out of range at 40 N·m
+(about 1.5 V at 10 N·m, 13.8 bar at the limit)."""
 CONTROLLER = {'kp': 1.3, 'ki_per_s': 0.3, 'feedback': 'spring'}
 
 
@@ -64,10 +76,12 @@ def assert_resumes(probe: ResetProbe, reset_ns: int) -> None:
         pytest.approx(TRACK_NM, abs=3.0)
 
 
-def test_stale_sensors_fault_resets_once_the_stream_is_back(graph, probe):
+def test_stale_sensors_and_sensor_out_of_range_faults_reset_through_the_service(
+        graph, probe):
     plant = bench.bench_plant('thesis_sim', overrides={'output.mode': 'fixed'})
     start_simulated_bench(graph, plant, controller=CONTROLLER,
-                          driver={'sensor_timeout_s': SENSOR_TIMEOUT_S})
+                          driver={'sensor_timeout_s': SENSOR_TIMEOUT_S,
+                                  'signal_limit_v': SIGNAL_LIMIT_V})
     probe.settle(1.0, timeout_s=150)
     assert probe.fault() == ''
     assert mean_spring_after(probe, 0.6, 1.0) == pytest.approx(TRACK_NM, abs=3.0)
@@ -96,8 +110,16 @@ def test_stale_sensors_fault_resets_once_the_stream_is_back(graph, probe):
     answer = reset_when_clear(probe, 'motor command')
     assert answer.success
     assert_resumes(probe, probe.t_clock_ns)
+
+    # ---- sensor fault: a transducer signal beyond the analog range
+    volts_per_pa = datasheet.PRESSURE_SENSITIVITY_V_PER_PA
+    over_ns, refusals = step_trips(probe, 'out of range',
+                                   lambda p: np.abs(p * volts_per_pa) > SIGNAL_LIMIT_V)
+    print(f'sensor out of range: {refusals} resets refused')
+    assert refusals >= 1
+    assert_resumes(probe, probe.t_clock_ns)
     graph.check_alive()
-    assert graph.nodes['hw_driver'].log().count('FAULT latched') == 1
+    assert graph.nodes['hw_driver'].log().count('FAULT latched') == 2
 
 
 def step_trips(probe: ResetProbe, words: str, over) -> tuple[int, int]:
