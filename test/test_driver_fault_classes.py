@@ -7,8 +7,10 @@ this test process publishes the torque reference and calls ``/sea/driver/reset``
 * **stale sensors**: the plant_sim process is stopped (SIGSTOP) so no raw sample comes;
   after ``sensor_timeout_s`` of wall time the driver latches, the reset is refused while
   the stream is paused, and after SIGCONT the reset succeeds and the spring tracks again.
-* **sensor fault** (the driver's ``signal_limit_v`` lowered so a healthy pressure
-  transducer reads out of range at 40 N·m, same graph): as the pressure limit below.
+* **sensor fault** (same graph): plant_sim's raw samples reach the driver through a
+  relay in this process; a 'broken wire' puts pressure_a_v at 12 V (beyond the 10.5 V
+  analog range).  The output is cut in the first bad sample, the reset is refused while
+  the wire is broken, and succeeds once it reads again; the spring tracks 10 N·m.
 * **pressure limit** (the driver's ``pressure_limit_pa`` lowered between the line
   pressure of a 10 N·m and of a 40 N·m spring torque): a 40 N·m step trips it, the
   output is cut in that very sample; with the reference back at 10 N·m the reset is
@@ -30,24 +32,49 @@ import numpy as np
 import pytest
 import rclpy
 from bench_probe import series
+from sensor_msgs.msg import JointState
 from test_driver_reset import TRACK_NM, ResetProbe, mean_spring_after
 
 from sea_experiments import bench
 from sea_experiments.graph import ros_args
-from sea_experiments.launch_bench import start_simulated_bench
-from sea_msgs_py import datasheet
+from sea_experiments.launch_bench import start_simulated_bench, write_params_file
+from sea_msgs_py import contract, datasheet
+from sea_msgs_py.node import CONTROL_QOS
 
 SENSOR_TIMEOUT_S = 0.5
-SIGNAL_LIMIT_V = 2.3
-"""The analog range lowered so a healthy pressure transducer reads out of range at 40 N·m
-(about 1.5 V at 10 N·m, 13.8 bar at the limit)."""
+BROKEN_WIRE_V = 12.0
+"""What the relayed pressure_a_v channel reads while its wire is 'broken' (beyond the
+driver's 10.5 V analog range)."""
+PLANT_RAW_TOPIC = '/sea/raw/sensors_from_plant'
 CONTROLLER = {'kp': 1.3, 'ki_per_s': 0.3, 'feedback': 'spring'}
+
+
+class RelayProbe(ResetProbe):
+    """A reset probe that also relays the plant's raw samples to the driver.
+
+    While ``broken`` the pressure_a_v channel is replaced by :data:`BROKEN_WIRE_V`, as a
+    broken transducer wire driving the DAQ input to its rail would.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.broken = False
+        self._raw_pub = self.create_publisher(JointState, contract.TOPIC_RAW_SENSORS,
+                                              CONTROL_QOS)
+        self.create_subscription(JointState, PLANT_RAW_TOPIC, self._relay, CONTROL_QOS)
+
+    def _relay(self, msg: JointState) -> None:
+        if self.broken:
+            values = list(msg.position)
+            values[list(msg.name).index('pressure_a_v')] = BROKEN_WIRE_V
+            msg.position = values
+        self._raw_pub.publish(msg)
 
 
 @pytest.fixture
 def probe():
     rclpy.init()
-    node = ResetProbe()
+    node = RelayProbe()
     yield node
     node.destroy_node()
     rclpy.shutdown()
@@ -79,9 +106,14 @@ def assert_resumes(probe: ResetProbe, reset_ns: int) -> None:
 def test_stale_sensors_and_sensor_out_of_range_faults_reset_through_the_service(
         graph, probe):
     plant = bench.bench_plant('thesis_sim', overrides={'output.mode': 'fixed'})
-    start_simulated_bench(graph, plant, controller=CONTROLLER,
-                          driver={'sensor_timeout_s': SENSOR_TIMEOUT_S,
-                                  'signal_limit_v': SIGNAL_LIMIT_V})
+    parameters = bench.node_parameters(plant, controller=CONTROLLER,
+                                       driver={'sensor_timeout_s': SENSOR_TIMEOUT_S})
+    for name, values in parameters.items():
+        args = ros_args(params_file=write_params_file(graph.log_dir / f'{name}.yaml', name,
+                                                      values))
+        if name == 'plant_sim':  # its raw samples reach the driver through the probe
+            args += ['-r', f'{contract.TOPIC_RAW_SENSORS}:={PLANT_RAW_TOPIC}']
+        graph.start_bench(name, args)
     probe.settle(1.0, timeout_s=150)
     assert probe.fault() == ''
     assert mean_spring_after(probe, 0.6, 1.0) == pytest.approx(TRACK_NM, abs=3.0)
@@ -111,12 +143,28 @@ def test_stale_sensors_and_sensor_out_of_range_faults_reset_through_the_service(
     assert answer.success
     assert_resumes(probe, probe.t_clock_ns)
 
-    # ---- sensor fault: a transducer signal beyond the analog range
-    volts_per_pa = datasheet.PRESSURE_SENSITIVITY_V_PER_PA
-    over_ns, refusals = step_trips(probe, 'out of range',
-                                   lambda p: np.abs(p * volts_per_pa) > SIGNAL_LIMIT_V)
-    print(f'sensor out of range: {refusals} resets refused')
-    assert refusals >= 1
+    # ---- sensor fault: the pressure_a wire breaks (its input at the rail), then is mended
+    probe.broken = True
+    broken_ns = probe.t_clock_ns
+    fault = probe.wait_fault('out of range')
+    assert f'sensor pressure_a_v out of range: {BROKEN_WIRE_V:.3f} V' in fault, fault
+    t, pa = series(probe.pressure_a)
+    broken_pa = BROKEN_WIRE_V / datasheet.PRESSURE_SENSITIVITY_V_PER_PA  # 72 bar
+    bad = np.isclose(pa, broken_pa)
+    assert bad.any()
+    bad_ns = int(round(t[np.argmax(bad)] * 1e9))
+    assert bad_ns > broken_ns
+    cut = [(s, v, e) for s, v, e in probe.raw_cmd if s >= bad_ns]
+    assert cut[0][0] == bad_ns and cut[0][1] == 0.0 and cut[0][2] == 0.0, cut[:3]
+    probe.settle(0.3)
+    refused = probe.reset()
+    assert not refused.success and 'pressure_a_v out of range' in refused.message, \
+        refused.message
+    assert all(e == 0.0 for e in probe.enabled_after(bad_ns))
+    probe.broken = False
+    answer = reset_when_clear(probe, 'pressure_a_v out of range')
+    assert answer.success
+    print(f'sensor fault: {fault}')
     assert_resumes(probe, probe.t_clock_ns)
     graph.check_alive()
     assert graph.nodes['hw_driver'].log().count('FAULT latched') == 2
