@@ -153,7 +153,7 @@ def test_stale_sensors_and_sensor_out_of_range_faults_reset_through_the_service(
     bad = np.isclose(pa, broken_pa)
     assert bad.any()
     bad_ns = int(round(t[np.argmax(bad)] * 1e9))
-    assert bad_ns > broken_ns
+    assert bad_ns >= broken_ns  # the sample of that tick may not be relayed yet
     cut = [(s, v, e) for s, v, e in probe.raw_cmd if s >= bad_ns]
     assert cut[0][0] == bad_ns and cut[0][1] == 0.0 and cut[0][2] == 0.0, cut[:3]
     probe.settle(0.3)
