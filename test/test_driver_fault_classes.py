@@ -20,7 +20,7 @@ this test process publishes the torque reference and calls ``/sea/driver/reset``
   finite reference); a restarted controller commands finite torques, the reset
   succeeds and the spring tracks 10 N·m.
 
-Two graphs; on a loaded 2-core machine the module takes about two to three minutes.
+Two graphs; on a loaded 2-core machine the module takes about 100 s.
 """
 
 from __future__ import annotations
