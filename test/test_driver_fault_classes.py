@@ -20,7 +20,8 @@ this test process publishes the torque reference and calls ``/sea/driver/reset``
   finite reference); a restarted controller commands finite torques, the reset
   succeeds and the spring tracks 10 N·m.
 
-Two graphs; on a loaded 2-core machine the module takes about 100 s.
+Two graphs; on a loaded 2-core machine the module took 76 to 145 s
+over three runs.
 """
 
 from __future__ import annotations
