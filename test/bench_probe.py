@@ -28,6 +28,7 @@ class BenchProbe(Node):
         self.period_ns = int(round(period_s * 1e9))
         self.lookahead = lookahead_periods
         self.published_ns = -1
+        self.reference_start_ns = -1
         self.t_clock_ns = -1
         self.spring: list[tuple[int, float]] = []
         self.load_cell: list[tuple[int, float]] = []
@@ -77,6 +78,7 @@ class BenchProbe(Node):
         # publish ahead, like the sequencer: the controller uses each value at its stamp
         if self.published_ns < 0:
             self.published_ns = now
+            self.reference_start_ns = now
         while self.published_ns < now + self.lookahead * self.period_ns:
             self.published_ns += self.period_ns
             value = float(self.reference(self.published_ns * 1e-9))

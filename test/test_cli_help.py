@@ -30,8 +30,10 @@ def test_help_is_plain_text(package, executable, tmp_path):
     assert text.startswith(f'usage: {executable}')
     for markup in ('``', ':func:', ':mod:', ':class:', '\n--------'):
         assert markup not in text, markup
-    if executable == 'analyze':
-        assert all(name in text for name in EXPERIMENTS)
+    if executable == 'analyze':  # every experiment it has an analysis for
+        from sea_analysis.playback.dispatch import known_experiments
+
+        assert all(name in text for name in known_experiments())
     if COMMANDS[(package, executable)]:
         lines = text.splitlines()
         for name, definition in EXPERIMENTS.items():  # one line each, with its summary

@@ -115,9 +115,12 @@ def test_stale_sensors_and_sensor_out_of_range_faults_reset_through_the_service(
         if name == 'plant_sim':  # its raw samples reach the driver through the probe
             args += ['-r', f'{contract.TOPIC_RAW_SENSORS}:={PLANT_RAW_TOPIC}']
         graph.start_bench(name, args)
-    probe.settle(1.0, timeout_s=150)
+    # the controller may meet the reference's first publications before discovery:
+    # judge the tracking well after the reference's start
+    start_s = probe.settle_tracking(2.0)
     assert probe.fault() == ''
-    assert mean_spring_after(probe, 0.6, 1.0) == pytest.approx(TRACK_NM, abs=3.0)
+    assert mean_spring_after(probe, start_s + 1.5, start_s + 2.0) == \
+        pytest.approx(TRACK_NM, abs=3.0)
     t, pa = series(probe.pressure_a)
     _, pb = series(probe.pressure_b)
     print(f'at {TRACK_NM} N·m: p_a {pa[t > 0.6].max():.0f} Pa, p_b {pb[t > 0.6].max():.0f} Pa')
@@ -212,17 +215,21 @@ def step_trips(probe: ResetProbe, words: str, over) -> tuple[int, int]:
     return over_ns, refusals
 
 
-PRESSURE_LIMIT_PA = 14e5
-"""Absolute; the lines hold about 9 bar at 10 N·m and well above 14 bar at 40 N·m."""
+PRESSURE_LIMIT_PA = 15e5
+"""Absolute; the lines hold about 9 bar at 10 N·m (its step from rest peaks near 14 bar)
+and 15.7 bar at 40 N·m."""
 
 
 def test_nan_command_and_pressure_limit_faults_reset_through_the_service(graph, probe):
     plant = bench.bench_plant('thesis_sim', overrides={'output.mode': 'fixed'})
     files = start_simulated_bench(graph, plant, controller=CONTROLLER,
                                   driver={'pressure_limit_pa': PRESSURE_LIMIT_PA})
-    probe.settle(1.0, timeout_s=150)
+    # the controller may meet the reference's first publications before discovery:
+    # judge the tracking well after the reference's start
+    start_s = probe.settle_tracking(2.0)
     assert probe.fault() == ''
-    assert mean_spring_after(probe, 0.6, 1.0) == pytest.approx(TRACK_NM, abs=3.0)
+    assert mean_spring_after(probe, start_s + 1.5, start_s + 2.0) == \
+        pytest.approx(TRACK_NM, abs=3.0)
 
     # ---- pressure limit
     over_ns, refusals = step_trips(probe, 'line pressure', lambda p: p > PRESSURE_LIMIT_PA)

@@ -68,9 +68,12 @@ def test_second_writer_is_refused_and_logged_and_the_reset_waits_until_it_is_gon
     start_simulated_bench(
         graph, plant, controller={'kp': 1.3, 'ki_per_s': 0.3, 'feedback': 'spring'},
         driver={'answer_timeout_s': 0.05})
-    probe.settle(1.0, timeout_s=150)
+    # the controller may meet the reference's first publications before discovery:
+    # judge the tracking well after the reference's start
+    start_s = probe.settle_tracking(2.0)
     assert probe.fault() == ''
-    assert mean_spring_after(probe, 0.6, 1.0) == pytest.approx(TRACK_NM, abs=3.0)
+    assert mean_spring_after(probe, start_s + 1.5, start_s + 2.0) == \
+        pytest.approx(TRACK_NM, abs=3.0)
 
     intruder_from_ns = probe.t_clock_ns
     probe.intruder = probe.create_publisher(JointState, contract.TOPIC_MOTOR_COMMAND,

@@ -34,9 +34,11 @@ SHORTENED = {
     'swing_torque_tracking': {},
     'zero_impedance': {'duration_s': 20.0},
     'multisine': {'periods': 3},
+    'pressure_step_hold': {'hold_s': 1.0},
+    'slow_triangle': {'cycles': 1},
 }
 AMPLITUDES = ('amplitude_law_nm_hz', 'max_amplitude_nm', 'step_nm', 'n_steps', 'moment_scale',
-              'body_mass_kg', 'noise_rms_nm', 'peak_nm')
+              'body_mass_kg', 'noise_rms_nm', 'peak_nm', 'amplitude_nm')
 SPRING_MARGIN = 0.9
 ANGLE_MARGIN_RAD = 0.1
 

@@ -82,7 +82,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = ArgumentParser(prog='analyze', description=doc[0],
                        epilog=doc[1] + '\n\nexperiments:\n' + textwrap.fill(
                            ', '.join(known_experiments()), 88, initial_indent='  ',
-                           subsequent_indent='  '))
+                           subsequent_indent='  ')
+                       + '\n(the separating experiments of the diagnosis are read by diagnose)')
     p.add_argument('bags', nargs='*', metavar='BAG', help='bag directories')
     p.add_argument('--out', metavar='DIR',
                    help='output directory (default <bag>_analysis next to the bag)')
