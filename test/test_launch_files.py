@@ -187,7 +187,9 @@ def test_launched_bench_runs_in_lockstep_and_holds_a_step(graph, monkeypatch):
 
     from sea_controller.law import CONTROLLER_SCHEMA
 
-    step_at_s, end_s, step_nm = 0.3, 1.5, 10.0
+    # times from the reference's start: a fast lockstep bench runs on before the probe
+    # (which plays the reference) is discovered
+    step_at_s, end_s, step_nm = 0.5, 2.0, 10.0
     launched = nodes(evaluate('bench.launch.py', monkeypatch, profile='thesis_sim',
                               clock_mode='lockstep', experiment='large_force_bandwidth'))
     for node in launched:
@@ -196,10 +198,14 @@ def test_launched_bench_runs_in_lockstep_and_holds_a_step(graph, monkeypatch):
                     ['--ros-args', '-r', f"__node:={node.kwargs['name']}",
                      '--params-file', path])
     rclpy.init()
-    probe = BenchProbe(lambda t: step_nm if t >= step_at_s else 0.0)
+    def start_s() -> float:
+        return probe.reference_start_ns * 1e-9
+
+    probe = BenchProbe(lambda t: step_nm if t >= start_s() + step_at_s else 0.0)
     try:
-        assert probe.spin_until(lambda: probe.sim_time_s >= end_s, timeout_s=150), \
-            f'lockstep stalled at {probe.sim_time_s:.3f} s'
+        assert probe.spin_until(lambda: probe.reference_start_ns >= 0
+                                and probe.sim_time_s >= start_s() + end_s,
+                                timeout_s=150), f'lockstep stalled at {probe.sim_time_s:.3f} s'
         graph.check_alive()
     finally:
         probe.destroy_node()
@@ -207,7 +213,7 @@ def test_launched_bench_runs_in_lockstep_and_holds_a_step(graph, monkeypatch):
     t, spring = series(probe.spring)
     ratio = load_profile('thesis_sim').hydraulic_ratio
     kp = CONTROLLER_SCHEMA.resolve({})['kp']
-    settled = spring[(t > end_s - 0.3) & (t < end_s)]
+    settled = spring[(t > start_s() + end_s - 0.3) & (t < start_s() + end_s)]
     # a PI loop: at most the P-only steady-state error, step / (1 + kp r)
     error = step_nm - settled.mean()
     assert -0.3 <= error <= step_nm / (1 + kp * ratio) + 0.3, error
