@@ -182,6 +182,11 @@ def step_trips(probe: ResetProbe, words: str, over) -> tuple[int, int]:
     back at ``TRACK_NM``) before the one that succeeded.
     """
     probe.target_nm = 40.0
+    step_ns = probe.t_clock_ns
+    # the cut shows in the very next raw command; /diagnostics (1 Hz) names it later
+    assert probe.spin_until(lambda: any(e == 0.0 for s, _, e in probe.raw_cmd
+                                        if s > step_ns), 30), 'no cut after the step'
+    first = probe.reset()  # at once: the line pressure is still high
     fault = probe.wait_fault(words)
     print(f'{words}: {fault}')
     stamps = []
@@ -193,7 +198,6 @@ def step_trips(probe: ResetProbe, words: str, over) -> tuple[int, int]:
     cut = [(s, v, e) for s, v, e in probe.raw_cmd if s >= over_ns]
     assert cut[0][0] == over_ns and cut[0][1] == 0.0 and cut[0][2] == 0.0, cut[:3]
     refusals = 0
-    first = probe.reset()  # at once: the line pressure is still high
     if not first.success:
         refusals += 1
         assert words in first.message, first.message
@@ -215,29 +219,38 @@ def step_trips(probe: ResetProbe, words: str, over) -> tuple[int, int]:
     return over_ns, refusals
 
 
-PRESSURE_LIMIT_PA = 15e5
-"""Absolute; the lines hold about 9 bar at 10 N·m (its step from rest peaks near 14 bar)
-and 15.7 bar at 40 N·m."""
+PRESSURE_LIMIT_PA = 14e5
+"""Absolute; the lines hold about 9 bar at 10 N·m and 15.7 bar at 40 N·m, which stays
+above the limit long enough after the cut for a reset to be refused."""
 
 
-def test_nan_command_and_pressure_limit_faults_reset_through_the_service(graph, probe):
+def _tracking_bench(graph, probe, driver=None) -> dict:
     plant = bench.bench_plant('thesis_sim', overrides={'output.mode': 'fixed'})
-    files = start_simulated_bench(graph, plant, controller=CONTROLLER,
-                                  driver={'pressure_limit_pa': PRESSURE_LIMIT_PA})
+    files = start_simulated_bench(graph, plant, controller=CONTROLLER, driver=driver)
     # the controller may meet the reference's first publications before discovery:
     # judge the tracking well after the reference's start
     start_s = probe.settle_tracking(2.0)
     assert probe.fault() == ''
     assert mean_spring_after(probe, start_s + 1.5, start_s + 2.0) == \
         pytest.approx(TRACK_NM, abs=3.0)
+    return files
 
-    # ---- pressure limit
+
+def test_pressure_limit_fault_resets_through_the_service(graph, probe):
+    _tracking_bench(graph, probe, driver={'pressure_limit_pa': PRESSURE_LIMIT_PA})
     over_ns, refusals = step_trips(probe, 'line pressure', lambda p: p > PRESSURE_LIMIT_PA)
     print(f'pressure limit: {refusals} resets refused')
     assert refusals >= 1
     assert_resumes(probe, probe.t_clock_ns)
+    graph.check_alive()
+    assert graph.nodes['hw_driver'].log().count('FAULT latched') == 1
 
-    # ---- NaN command: a NaN reference poisons the controller, which commands NaN
+
+def test_nan_command_fault_resets_through_the_service(graph, probe):
+    # the default pressure limit: a restarted controller's step from rest, through the
+    # driver's restart ramp, overshoots well past the low limit of the test above
+    files = _tracking_bench(graph, probe)
+    # a NaN reference poisons the controller, which commands NaN
     probe.target_nm = float('nan')
     fault = probe.wait_fault('motor command is nan')
     nan_ns = probe.t_clock_ns
@@ -254,4 +267,4 @@ def test_nan_command_and_pressure_limit_faults_reset_through_the_service(graph, 
     print(f'NaN command: {fault}')
     assert_resumes(probe, probe.t_clock_ns)
     graph.check_alive()
-    assert graph.nodes['hw_driver'].log().count('FAULT latched') == 2
+    assert graph.nodes['hw_driver'].log().count('FAULT latched') == 1
