@@ -30,12 +30,14 @@ refuses, with the schema's reason.
 
 from __future__ import annotations
 
+import inspect
 import json
 import math
 import os
 import re
 import sys
 import tempfile
+import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -49,11 +51,12 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
-from rclpy.exceptions import ParameterException
+from rclpy.exceptions import InvalidHandle, ParameterException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.subscription import Subscription
 from std_msgs.msg import String
 
 from sea_msgs_py import contract
@@ -309,20 +312,141 @@ def init_rclpy(args: list[str] | None = None, **kwargs: Any) -> None:
         sys.stderr.flush()
 
 
-EXECUTORS = ('single', 'events')
-"""``SEA_EXECUTOR``: ``single`` (rclpy's SingleThreadedExecutor, the default) or
-``events`` (``rclpy.experimental.EventsExecutor``)."""
+class LeanExecutor(rclpy.executors.SingleThreadedExecutor):
+    """A single-threaded executor with a wait set built once, running callbacks directly.
+
+    rclpy's SingleThreadedExecutor rebuilds its wait set from every node's entities on
+    every wait (an ``ExitStack`` entry, a filter and an add per entity) and wraps every
+    callback in a :class:`rclpy.task.Task` coroutine.  A bench node carries about 40
+    entities: its subscriptions and timers, eight parameter and description services,
+    and one QoS-event handler per publisher and subscription.  This executor
+
+    * keeps the lists of subscriptions, timers, services and guard conditions (and the
+      wait set sized for them) until a node adds or destroys an entity (rclpy then
+      triggers the executor's guard condition);
+    * on each wait, re-adds only those handles, waits, and runs *every* ready callback
+      of that wait directly (timers, then subscriptions, services, guard conditions);
+    * leaves the QoS-event handlers (incompatible-QoS warnings) out of the hot wait and
+      serves them, with anything else rclpy's own path knows (clients, tasks,
+      coroutine callbacks), with one pass of the SingleThreadedExecutor every
+      ``generic_period_s`` of wall time, or at once while a task is pending.
+
+    A node with service clients (the sequencer) is served by the SingleThreadedExecutor
+    alone: this executor only speeds up the entity kinds it takes itself.
+    """
+
+    def __init__(self, *, context: Any = None, generic_period_s: float = 0.5) -> None:
+        super().__init__(context=context)
+        self._generic_period_s = generic_period_s
+        self._next_generic_s = 0.0
+        self._plan: tuple[Any, ...] | None = None
+        self._delegate = False
+
+    def _build_plan(self) -> None:
+        nodes = self.get_nodes()
+        subs = [s for n in nodes for s in n.subscriptions]
+        timers = [t for n in nodes for t in n.timers]
+        services = [s for n in nodes for s in n.services]
+        guards = [g for n in nodes for g in n.guards]
+        self._delegate = any(True for n in nodes for _ in n.clients)
+        own = [self._guard, self._sigint_gc]
+        wait_set = _rclpy.WaitSet(len(subs), len(guards) + len(own), len(timers), 0,
+                                  len(services), 0, self._context.handle)
+        self._plan = (wait_set,
+                      [s.handle for s in subs], [t.handle for t in timers],
+                      [s.handle for s in services], [g.handle for g in guards + own],
+                      {s.handle.pointer: s for s in subs},
+                      {t.handle.pointer: t for t in timers},
+                      {s.handle.pointer: s for s in services},
+                      {g.handle.pointer: g for g in guards})
+
+    def spin_once(self, timeout_sec: float | None = None) -> None:
+        now = time.monotonic()
+        with self._tasks_lock:
+            busy = bool(self._tasks)
+        if self._plan is None:
+            self._build_plan()
+        if busy or self._delegate:
+            super().spin_once(timeout_sec)
+            return
+        if now >= self._next_generic_s:  # QoS events and the rest, now and then
+            self._next_generic_s = now + self._generic_period_s
+            super().spin_once(0.0)
+            return
+        try:
+            self._lean_pass(-1 if timeout_sec is None or timeout_sec < 0
+                            else int(timeout_sec * 1e9))
+        except InvalidHandle:  # an entity destroyed under us: plan again
+            self._plan = None
+
+    def _lean_pass(self, timeout_ns: int) -> None:
+        (wait_set, sub_h, timer_h, service_h, guard_h,
+         subs, timers, services, guards) = self._plan
+        wait_set.clear_entities()
+        for h in sub_h:
+            wait_set.add_subscription(h)
+        for h in timer_h:
+            wait_set.add_timer(h)
+        for h in service_h:
+            wait_set.add_service(h)
+        for h in guard_h:
+            wait_set.add_guard_condition(h)
+        wait_set.wait(timeout_ns)
+        if self._is_shutdown:
+            return
+        if not self._context.ok():
+            raise rclpy.executors.ExternalShutdownException()
+        ready_guards = wait_set.get_ready_entities('guard_condition')
+        if self._guard.handle.pointer in ready_guards:
+            self._plan = None  # an entity or node came or went (or a wake-up)
+        for ptr in wait_set.get_ready_entities('timer'):
+            tmr = timers.get(ptr)
+            if tmr is not None and tmr.handle.is_timer_ready():
+                tmr.handle.call_timer()
+                self._result(tmr.callback())
+        for ptr in wait_set.get_ready_entities('subscription'):
+            sub = subs.get(ptr)
+            if sub is None:
+                continue
+            taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            if taken is not None:
+                self._result(sub.callback(taken[0]) if sub._callback_type
+                             is Subscription.CallbackType.MessageOnly
+                             else sub.callback(*taken))
+        for ptr in wait_set.get_ready_entities('service'):
+            srv = services.get(ptr)
+            if srv is None:
+                continue
+            request, header = srv.handle.service_take_request(srv.srv_type.Request)
+            if header is not None:
+                srv.send_response(srv.callback(request, srv.srv_type.Response()), header)
+        for ptr in ready_guards:
+            gc = guards.get(ptr)
+            if gc is not None and gc.callback is not None:
+                self._result(gc.callback())
+
+    def _result(self, result: Any) -> None:
+        """A callback that was a coroutine function runs on as a task (rclpy's path)."""
+        if inspect.iscoroutine(result):
+            self.create_task(result)
+
+
+EXECUTORS = ('lean', 'single', 'events')
+"""``SEA_EXECUTOR``: ``lean`` (:class:`LeanExecutor`, the default), ``single``
+(rclpy's SingleThreadedExecutor) or ``events`` (``rclpy.experimental.EventsExecutor``)."""
 
 
 def make_executor() -> rclpy.executors.Executor:
-    """The executor ``SEA_EXECUTOR`` names (:data:`EXECUTORS`; default ``single``)."""
-    name = os.environ.get('SEA_EXECUTOR', 'single') or 'single'
+    """The executor ``SEA_EXECUTOR`` names (:data:`EXECUTORS`; default ``lean``)."""
+    name = os.environ.get('SEA_EXECUTOR', 'lean') or 'lean'
     if name not in EXECUTORS:
         raise ValueError(f"SEA_EXECUTOR={name!r}: one of {', '.join(EXECUTORS)}")
     if name == 'events':
         from rclpy.experimental import EventsExecutor
 
         return EventsExecutor()
+    if name == 'lean':
+        return LeanExecutor()
     return rclpy.executors.SingleThreadedExecutor()
 
 
