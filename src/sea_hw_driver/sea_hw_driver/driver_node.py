@@ -34,7 +34,9 @@ from __future__ import annotations
 import json
 import sys
 import time
+from array import array
 
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from rclpy.clock import Clock, ClockType
@@ -86,6 +88,10 @@ NODE_SCHEMA = ParamSchema([
 ], read_only=True)
 
 
+DEADLINE_PERIOD_REALTIME_S = 0.005
+"""Period of the driver's deadline check in realtime mode (wall clock), s."""
+
+
 class HardwareDriverNode(Node):
     """ROS adapter of the bench driver."""
 
@@ -129,8 +135,15 @@ class HardwareDriverNode(Node):
                                  self._on_controller_description, EVENTS_QOS)
         self.create_service(Trigger, contract.SERVICE_DRIVER_RESET, self._on_reset)
         DescriptionPublisher(self, contract.TOPIC_DRIVER_DESCRIPTION).publish(values)
+        self._build_messages()
         wall = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(0.005, self._check_deadlines, clock=wall)
+        # realtime: the 5 ms resolution of the wall-time watchdog (20 ms by default);
+        # lockstep has only the answer and sensor timeouts (0.25 s, 2 s) to watch, and
+        # a 200 Hz timer costs an executor pass every 5 ms (docs/real-bench.md)
+        deadline_period_s = (DEADLINE_PERIOD_REALTIME_S if self.realtime else max(
+            DEADLINE_PERIOD_REALTIME_S,
+            min(self._answer_timeout_s, self._sensor_timeout_s) / 5.0))
+        self.create_timer(deadline_period_s, self._check_deadlines, clock=wall)
         self.create_timer(1.0, self._publish_diagnostics, clock=wall)
         self.create_timer(values['graph_check_s'], self._check_writers, clock=wall)
 
@@ -149,7 +162,10 @@ class HardwareDriverNode(Node):
 
     def _parse_sample(self, msg: JointState) -> tuple[list[float], str | None]:
         """The sample's values by channel name; a malformed one is logged (throttled)."""
-        raw, problem, unknown = read_raw_sample(msg.name, msg.position)
+        names, values = msg.name, msg.position
+        if names == self._raw_names and len(values) >= len(names):
+            return list(values[:len(names)]), None  # the contract's order: no lookup
+        raw, problem, unknown = read_raw_sample(names, values)
         new_unknown = set(unknown) - self._unknown_logged
         if new_unknown:  # once per name: a DAQ bridge that sends more than the contract
             self._unknown_logged |= new_unknown
@@ -256,10 +272,11 @@ class HardwareDriverNode(Node):
                 f'({actuation.current_a:.3g} A, {actuation.setpoint_v:.3g} V): current limit '
                 f'or restart ramp ({self.core.saturated_total} clipped so far)',
                 throttle_duration_sec=5.0)
-        self._raw_pub.publish(messages.make_joint_state(
-            stamp, contract.RAW_COMMAND_RECORD_CHANNELS,
-            position=[actuation.setpoint_v, 1.0 if actuation.enable else 0.0,
-                      float(delay_periods)]))
+        msg = self._raw_msg
+        msg.header.stamp = messages.time_msg(stamp)
+        msg.position = array('d', (actuation.setpoint_v, 1.0 if actuation.enable else 0.0,
+                                   delay_periods))
+        self._raw_pub.publish(msg)
         self._answered = (stamp, actuation)
         if stamp == self._pending_ns:
             self._pending_ns = None
@@ -324,23 +341,51 @@ class HardwareDriverNode(Node):
         self._report_faults()
 
     # -------------------------------------------------------- contract side
+    def _build_messages(self) -> None:
+        """The per-sample messages, built once; a sample sets only its stamp and values.
+
+        The six measurement messages share one ``Time`` object as their stamp, so one
+        assignment stamps them all (each is serialised when published).  Arrays are
+        handed over as ``array('d')``, which the generated setters take without a
+        per-element check.
+        """
+        self._raw_names = list(contract.RAW_SENSOR_CHANNELS)
+        self._raw_msg = messages.make_joint_state(0, contract.RAW_COMMAND_RECORD_CHANNELS)
+        self._stamp = Time()
+        self._joint_msg = messages.make_joint_state(0, contract.JOINT_NAMES)
+        self._spring_msg = messages.make_torque(0, 0.0, contract.FRAME_SPRING)
+        self._load_cell_msg = messages.make_torque(0, 0.0, contract.FRAME_LOAD_CELL)
+        self._pa_msg = messages.make_pressure(0, 0.0, 'line_a')
+        self._pb_msg = messages.make_pressure(0, 0.0, 'line_b')
+        self._current_msg = messages.make_joint_state(0, [contract.JOINT_MOTOR])
+        for msg in (self._joint_msg, self._spring_msg, self._load_cell_msg, self._pa_msg,
+                    self._pb_msg, self._current_msg):
+            msg.header.stamp = self._stamp
+
     def _publish_measurement(self, stamp: int, m: Measurement) -> None:
         act = self.core.last_actuation
-        self._joint_pub.publish(messages.make_joint_state(
-            stamp, contract.JOINT_NAMES,
-            position=[m.motor_angle_rad, m.actuator_angle_rad, m.output_angle_rad],
-            velocity=[m.motor_velocity_rad_s, m.actuator_velocity_rad_s,
-                      m.output_velocity_rad_s],
-            effort=[act.motor_torque_nm, m.spring_torque_nm, m.load_cell_torque_nm]))
-        self._spring_pub.publish(messages.make_torque(stamp, m.spring_torque_nm,
-                                                      contract.FRAME_SPRING))
-        self._load_cell_pub.publish(messages.make_torque(
-            stamp, m.load_cell_torque_nm, contract.FRAME_LOAD_CELL,
-            force_n=(0.0, m.load_cell_force_n, 0.0)))
-        self._pa_pub.publish(messages.make_pressure(stamp, m.pressure_a_pa, 'line_a'))
-        self._pb_pub.publish(messages.make_pressure(stamp, m.pressure_b_pa, 'line_b'))
-        self._current_pub.publish(messages.make_joint_state(
-            stamp, [contract.JOINT_MOTOR], effort=[m.motor_current_a]))
+        sec, nanosec = divmod(stamp, messages.NS_PER_S)
+        self._stamp.sec, self._stamp.nanosec = sec, nanosec
+        joint = self._joint_msg
+        joint.position = array('d', (m.motor_angle_rad, m.actuator_angle_rad,
+                                     m.output_angle_rad))
+        joint.velocity = array('d', (m.motor_velocity_rad_s, m.actuator_velocity_rad_s,
+                                     m.output_velocity_rad_s))
+        joint.effort = array('d', (act.motor_torque_nm, m.spring_torque_nm,
+                                   m.load_cell_torque_nm))
+        self._joint_pub.publish(joint)
+        self._spring_msg.wrench.torque.z = float(m.spring_torque_nm)
+        self._spring_pub.publish(self._spring_msg)
+        wrench = self._load_cell_msg.wrench
+        wrench.torque.z = float(m.load_cell_torque_nm)
+        wrench.force.y = float(m.load_cell_force_n)
+        self._load_cell_pub.publish(self._load_cell_msg)
+        self._pa_msg.fluid_pressure = float(m.pressure_a_pa)
+        self._pa_pub.publish(self._pa_msg)
+        self._pb_msg.fluid_pressure = float(m.pressure_b_pa)
+        self._pb_pub.publish(self._pb_msg)
+        self._current_msg.effort = array('d', (m.motor_current_a,))
+        self._current_pub.publish(self._current_msg)
 
     # --------------------------------------------------------------- admin
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response
