@@ -16,6 +16,7 @@ read-only.  ``ros2 param describe`` shows each parameter's unit, range and flag.
 from __future__ import annotations
 
 import sys
+from array import array
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -59,6 +60,7 @@ class TorqueControllerNode(Node):
         self._updates = 0
         self._cmd_pub = self.create_publisher(JointState, contract.TOPIC_MOTOR_COMMAND,
                                               CONTROL_QOS)
+        self._cmd_msg = messages.make_motor_command(0, 0.0)  # reused: stamp and effort set
         self._diag_pub = self.create_publisher(
             DiagnosticArray, contract.TOPIC_DIAGNOSTICS, DIAGNOSTICS_QOS)
         self.create_subscription(WrenchStamped, contract.TOPIC_TORQUE_REFERENCE,
@@ -115,8 +117,7 @@ class TorqueControllerNode(Node):
         stamp = messages.stamp_ns(msg.header.stamp)
         if self._last_stamp_ns is not None and stamp <= self._last_stamp_ns:
             if stamp == self._last_stamp_ns:  # a re-sent sample: answer it again
-                self._cmd_pub.publish(messages.make_motor_command(stamp,
-                                                                  self.law.last_command_nm))
+                self._publish_command(stamp, self.law.last_command_nm)
             return
         if self._last_stamp_ns is None:
             dt_s = 1.0 / self.law.config['control_rate_hz']
@@ -126,7 +127,13 @@ class TorqueControllerNode(Node):
         command = self.law.update(self._references.at(stamp), messages.read_torque(msg), dt_s,
                                   self._output_angle_rad)
         self._updates += 1
-        self._cmd_pub.publish(messages.make_motor_command(stamp, command))
+        self._publish_command(stamp, command)
+
+    def _publish_command(self, stamp: int, command_nm: float) -> None:
+        msg = self._cmd_msg
+        msg.header.stamp = messages.time_msg(stamp)
+        msg.effort = array('d', (command_nm,))
+        self._cmd_pub.publish(msg)
 
     def _reconfigure(self, changes: dict[str, Any]) -> None:
         """Apply validated run-time changes (a ParameterError refuses them)."""
