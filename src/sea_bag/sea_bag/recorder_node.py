@@ -35,13 +35,13 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import struct
 import sys
 import time
 from pathlib import Path
 
 from rclpy.clock import Clock, ClockType
+from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from std_msgs.msg import String
@@ -56,7 +56,7 @@ from sea_bag.run_metadata import (
 )
 from sea_msgs_py import contract
 from sea_msgs_py.cli import node_help, wants_help
-from sea_msgs_py.node import EVENTS_QOS, builtin, init_rclpy
+from sea_msgs_py.node import EVENTS_QOS, builtin, run_node_own_signals
 from sea_msgs_py.params import ParamSchema, ParamSpec
 
 NODE_SCHEMA = ParamSchema([
@@ -240,48 +240,33 @@ def main(args: list[str] | None = None) -> int:
     if wants_help(args):
         sys.stdout.write(node_help('sea_bag', 'bag_recorder', __doc__, NODE_SCHEMA))
         return 0
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
+    return run_node_own_signals(
+        RecorderNode, _record, args,
+        on_exit=lambda node: node.close(STATUS_ABORTED, 'recorder stopped', None))
 
-    try:  # a missing or broken --params-file: one line, exit 2
-        init_rclpy(args, signal_handler_options=SignalHandlerOptions.NO)
-    except ValueError as exc:
-        print(f'error: {exc}', file=sys.stderr, flush=True)
-        return 2
-    stop: list[str] = []
-    signal.signal(signal.SIGINT, lambda *_: stop.append('SIGINT (Ctrl-C)'))
-    signal.signal(signal.SIGTERM, lambda *_: stop.append('SIGTERM'))
-    node = None
-    try:
-        try:
-            node = RecorderNode()
-        except ValueError as exc:
-            print(f'error: {exc}', file=sys.stderr, flush=True)
-            return 2
-        # ready once data flows on every streamed topic that has a publisher (a
-        # discovered publisher is not yet a matched one); at most 5 s
-        end = time.monotonic() + 5.0
-        while time.monotonic() < end and not stop:
-            rclpy.spin_once(node, timeout_sec=0.02)
-            live = {t for t in RECORDED if t != contract.TOPIC_DIAGNOSTICS
-                    and node.count_publishers(t) > 0}
-            if contract.TOPIC_SPRING_WRENCH in live and live <= node.received:
-                break
-        print(json.dumps({'bag': str(node.recorder.path), 'ready': True}), flush=True)
-        node.ready = True
-        while rclpy.ok() and not node.done:
-            rclpy.spin_once(node, timeout_sec=0.05)
-            if stop and not node.done:
-                # an end event may already be waiting: prefer its status
-                node._supervise()
-                node.close(STATUS_ABORTED, f'recorder interrupted by {stop[0]}', None)
-        return 0
-    finally:
-        if node is not None:
-            node.close(STATUS_ABORTED, 'recorder stopped', None)
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+
+def _record(node: RecorderNode, executor: Executor, stop: list[str]) -> int:
+    """Spin the recorder until its run ends or a signal stops it (closing the bag)."""
+    import rclpy
+
+    # ready once data flows on every streamed topic that has a publisher (a
+    # discovered publisher is not yet a matched one); at most 5 s
+    end = time.monotonic() + 5.0
+    while time.monotonic() < end and not stop:
+        executor.spin_once(timeout_sec=0.02)
+        live = {t for t in RECORDED if t != contract.TOPIC_DIAGNOSTICS
+                and node.count_publishers(t) > 0}
+        if contract.TOPIC_SPRING_WRENCH in live and live <= node.received:
+            break
+    print(json.dumps({'bag': str(node.recorder.path), 'ready': True}), flush=True)
+    node.ready = True
+    while rclpy.ok() and not node.done:
+        executor.spin_once(timeout_sec=0.05)
+        if stop and not node.done:
+            # an end event may already be waiting: prefer its status
+            node._supervise()
+            node.close(STATUS_ABORTED, f'recorder interrupted by {stop[0]}', None)
+    return 0
 
 
 if __name__ == '__main__':

@@ -22,7 +22,6 @@ last reported durable).
 from __future__ import annotations
 
 import json
-import signal
 import sys
 import time
 from collections.abc import Mapping
@@ -32,6 +31,7 @@ from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.srv import SetParameters
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
+from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
@@ -59,7 +59,7 @@ from sea_experiments.sequencer import (
 )
 from sea_msgs_py import contract, messages
 from sea_msgs_py.cli import node_help, wants_help
-from sea_msgs_py.node import CONTROL_QOS, EVENTS_QOS, builtin, init_rclpy
+from sea_msgs_py.node import CONTROL_QOS, EVENTS_QOS, builtin, run_node_own_signals
 from sea_msgs_py.params import ParamSchema, ParamSpec
 
 _POSITIVE = dict(lower=0.0, exclusive_lower=True)
@@ -283,53 +283,37 @@ def main(args: list[str] | None = None) -> int:
             epilog='Every other -p NAME:=VALUE is a parameter of the experiment.\n\n'
             + catalogue(profiles=False)))
         return 0
-    import rclpy
-    from rclpy.signals import SignalHandlerOptions
+    return run_node_own_signals(SequencerNode, _sequence, args)
 
-    try:  # a missing or broken --params-file: one line, exit 2
-        init_rclpy(args, signal_handler_options=SignalHandlerOptions.NO)
-    except ValueError as exc:
-        print(f'error: {exc}', file=sys.stderr, flush=True)
-        return 2
-    node = None
-    interrupted = []
-    signal.signal(signal.SIGINT, lambda *_: interrupted.append('SIGINT (Ctrl-C)'))
-    signal.signal(signal.SIGTERM, lambda *_: interrupted.append('SIGTERM'))
-    try:
-        try:
-            node = SequencerNode()
-        except ValueError as exc:
-            print(f'error: {exc}', file=sys.stderr, flush=True)
-            return 2
-        while rclpy.ok() and not node.core.finished:
-            rclpy.spin_once(node, timeout_sec=0.05)
-            if interrupted:
-                node.abort(f'interrupted by {interrupted[0]}')
-        # let the last publications and the controller re-enable go out
-        end = time.monotonic() + 0.3
-        while time.monotonic() < end:
-            rclpy.spin_once(node, timeout_sec=0.02)
-        bag = None
-        if node.recorder is not None:
-            # a lost (stalled) recorder gets 2 s to close what it has, then is killed
-            lost = (node.core.reason or '').startswith(RECORDER_LOST)
-            node.recorder.wait(2.0 if lost else node.options['recorder_close_timeout_s'])
-            bag = node.recorder.bag_path
-            node.get_logger().info(f'bag closed: {bag}')
-        status, reason = node.core.status, node.core.reason
-        result = {'status': status, 'reason': reason, 'bag': bag}
-        if node.recorder is not None:  # what the recorder last reported durable
-            result['recorder'] = {'written': node.recorder.written,
-                                  'flushed_ns': node.recorder.flushed_ns}
-        if node.core.last_tick_ns is not None:
-            result['end_ns'] = node.core.last_tick_ns + node.core.period_ns
-        print(json.dumps(result), flush=True)
-        return 0 if status == STATUS_COMPLETED else 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+
+def _sequence(node: SequencerNode, executor: Executor, interrupted: list[str]) -> int:
+    """Spin the sequencer through its plan (aborted by a signal), print its result."""
+    import rclpy
+
+    while rclpy.ok() and not node.core.finished:
+        executor.spin_once(timeout_sec=0.05)
+        if interrupted:
+            node.abort(f'interrupted by {interrupted[0]}')
+    # let the last publications and the controller re-enable go out
+    end = time.monotonic() + 0.3
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.02)
+    bag = None
+    if node.recorder is not None:
+        # a lost (stalled) recorder gets 2 s to close what it has, then is killed
+        lost = (node.core.reason or '').startswith(RECORDER_LOST)
+        node.recorder.wait(2.0 if lost else node.options['recorder_close_timeout_s'])
+        bag = node.recorder.bag_path
+        node.get_logger().info(f'bag closed: {bag}')
+    status, reason = node.core.status, node.core.reason
+    result = {'status': status, 'reason': reason, 'bag': bag}
+    if node.recorder is not None:  # what the recorder last reported durable
+        result['recorder'] = {'written': node.recorder.written,
+                              'flushed_ns': node.recorder.flushed_ns}
+    if node.core.last_tick_ns is not None:
+        result['end_ns'] = node.core.last_tick_ns + node.core.period_ns
+    print(json.dumps(result), flush=True)
+    return 0 if status == STATUS_COMPLETED else 1
 
 
 if __name__ == '__main__':

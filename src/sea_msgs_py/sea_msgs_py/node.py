@@ -484,3 +484,49 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
 def run_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
     """:func:`run_nodes` for one node."""
     return run_nodes([factory], args)
+
+
+def run_node_own_signals(factory: Callable[[], Node],
+                         body: Callable[[Node, rclpy.executors.Executor, list[str]], int],
+                         args: list[str] | None = None,
+                         on_exit: Callable[[Node], None] | None = None) -> int:
+    """:func:`run_node` for a node that handles SIGINT and SIGTERM itself.
+
+    rclpy is initialised without its signal handlers: SIGINT and SIGTERM append
+    ``'SIGINT (Ctrl-C)'`` or ``'SIGTERM'`` to the list ``stop``, so the node can close
+    what it holds (a bag, a run) before the process ends.  The node is built, added
+    to :func:`make_executor`'s executor, and ``body(node, executor, stop)`` runs the
+    spin loop; its return value is the exit status.  Bad ROS arguments
+    (:func:`init_rclpy`) and a ``ValueError`` raised while the node is built are
+    printed as one line on stderr (exit status 2).  At the end ``on_exit(node)``
+    runs (if given), the node is destroyed and rclpy shut down.
+    """
+    import signal
+
+    from rclpy.signals import SignalHandlerOptions
+
+    try:
+        init_rclpy(args, signal_handler_options=SignalHandlerOptions.NO)
+    except ValueError as exc:
+        print(f'error: {exc}', file=sys.stderr, flush=True)
+        return 2
+    stop: list[str] = []
+    signal.signal(signal.SIGINT, lambda *_: stop.append('SIGINT (Ctrl-C)'))
+    signal.signal(signal.SIGTERM, lambda *_: stop.append('SIGTERM'))
+    node = None
+    try:
+        try:
+            node = factory()
+        except ValueError as exc:
+            print(f'error: {exc}', file=sys.stderr, flush=True)
+            return 2
+        executor = make_executor()
+        executor.add_node(node)
+        return body(node, executor, stop)
+    finally:
+        if node is not None:
+            if on_exit is not None:
+                on_exit(node)
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
