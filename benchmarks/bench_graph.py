@@ -15,10 +15,11 @@ Measured in one run, on this machine, with whatever else it is doing:
   driver and controller that only relay a JointState), in the same run: what rclpy
   and the DDS allow here before any work is done.
 * ``--levers``: the same realtime and lockstep figures with one change each
-  (``events``: EventsExecutor in every node; ``no_truth``: ``publish_truth:=false``;
-  ``composite``: the three bench nodes in one process; ``fifo``: the plant's
-  sampling thread at SCHED_FIFO 50; ``pinned``: plant pinned to CPU 1, the rest on
-  CPU 0), for ``--lever-duration-s`` each.
+  (``events``: EventsExecutor in every node; ``single``: rclpy's
+  SingleThreadedExecutor instead of the default ``LeanExecutor``; ``no_truth``:
+  ``publish_truth:=false``; ``composite``: the three bench nodes in one process;
+  ``fifo``: the plant's sampling thread at SCHED_FIFO 50; ``pinned``: plant pinned to
+  CPU 1, the rest on CPU 0), for ``--lever-duration-s`` each.
 
 The machine's load average is printed first: on a shared machine the figures are
 noisy.  The headline (realtime samples/s, in-time share, latency p99, lockstep
@@ -60,6 +61,7 @@ from sea_msgs_py.node import CONTROL_QOS, DIAGNOSTICS_QOS, EVENTS_QOS
 EXPERIMENT = 'large_force_bandwidth'
 LEVERS = {
     'events': {'env': {'SEA_EXECUTOR': 'events'}},
+    'single': {'env': {'SEA_EXECUTOR': 'single'}},
     'no_truth': {'plant_node': {'publish_truth': False}},
     'composite': {'composite': True},
     'fifo': {'plant_node': {'realtime_priority': 50}},
@@ -250,17 +252,28 @@ def run_floor(seconds: float, env_extra: Mapping[str, str]) -> float:
     _shutdown_watcher()
     rclpy.init()
     node = _FloorOrigin()
+    from sea_msgs_py.node import make_executor
+
+    saved = os.environ.get('SEA_EXECUTOR')
+    os.environ.update(env_extra)  # the origin spins the same executor as the relays
+    executor = make_executor()
+    if saved is None:
+        os.environ.pop('SEA_EXECUTOR', None)
+    else:
+        os.environ['SEA_EXECUTOR'] = saved
+    executor.add_node(node)
     try:
         end = time.monotonic() + 20.0  # discovery: until a cycle closes
         while node.count == 0 and time.monotonic() < end:
             node.send(0)
             for _ in range(10):
-                rclpy.spin_once(node, timeout_sec=0.01)
+                executor.spin_once(timeout_sec=0.01)
         start_count, t0 = node.count, time.monotonic()
         while time.monotonic() - t0 < seconds:
-            rclpy.spin_once(node, timeout_sec=0.1)
+            executor.spin_once(timeout_sec=0.1)
         rate = (node.count - start_count) / (time.monotonic() - t0)
     finally:
+        executor.shutdown()
         node.destroy_node()
         rclpy.shutdown()
         for p in procs:
@@ -346,7 +359,7 @@ def main(argv: list[str] | None = None) -> int:
             out['lockstep'][f"baseline_{'rec' if record else 'norec'}"] = rate
         for name in args.levers:
             variant = Variant.lever(name)
-            if name == 'events':
+            if 'SEA_EXECUTOR' in variant.env:
                 f = run_floor(args.floor_s, variant.env)
                 print(f'floor    {name:10s} {f:8.1f} cycles/s', flush=True)
                 out[f'floor_cycles_per_s_{name}'] = f
