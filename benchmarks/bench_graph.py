@@ -143,6 +143,21 @@ def _start(graph: Graph, variant: Variant, clock_mode: str, rate_hz: float,
         'record': record, 'bag_dir': str(bag_dir)}))
 
 
+def _cpu_s(pid: int) -> float:
+    """CPU time (user + system) of process ``pid`` so far, s; NaN once it is gone."""
+    try:
+        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    except OSError:
+        return float('nan')
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def _bench_cpu(graph: Graph) -> dict[str, float]:
+    """CPU time so far of each bench process (not the sequencer), s."""
+    return {name: _cpu_s(node.process.pid) for name, node in graph.nodes.items()
+            if name != 'sequencer'}
+
+
 def _number(values: Mapping[str, str], key: str) -> float:
     try:
         return float(values.get(key, 'nan'))
@@ -159,13 +174,21 @@ def run_realtime(variant: Variant, rate_hz: float, duration_s: float,
         seq = _start(graph, variant, 'realtime', rate_hz, experiment, duration_s, True,
                      work / 'bags')
         t0 = time.monotonic()
+        watcher.spin_for(3.0)  # the plan's start (discovery, recorder) is not counted
+        cpu0, samples0 = _bench_cpu(graph), _number(
+            watcher.status.get('sea/plant_sim', {}), 'samples')
         watcher.spin_for(duration_s + 60.0, until=lambda: not seq.alive())
+        cpu1 = _bench_cpu(graph)
         wall = time.monotonic() - t0
         plant = dict(watcher.status.get('sea/plant_sim', {}))
         driver = dict(watcher.status.get('sea/hw_driver', {}))
         result = [json.loads(ln) for ln in seq.log().splitlines() if ln.startswith('{')]
     status = result[-1]['status'] if result else 'no result'
+    periods = _number(plant, 'samples') - samples0
+    cpu_us = {f'cpu_us_per_period_{name}': (cpu1[name] - cpu0[name]) / periods * 1e6
+              for name in cpu0} if periods > 0 else {}
     return {
+        **cpu_us,
         'wall_s': wall,
         'status': status,
         'samples_per_s': _number(plant, 'sample_rate_hz'),
@@ -306,6 +329,11 @@ def _restart_watcher() -> Watcher:
 
 
 def _show_realtime(name: str, r: Mapping[str, Any]) -> None:
+    cpu = {k.removeprefix('cpu_us_per_period_'): v for k, v in r.items()
+           if k.startswith('cpu_us_per_period_')}
+    if cpu:
+        print(f'realtime {name:10s} CPU per period: ' + ', '.join(
+            f'{k} {v:.0f} us' for k, v in cpu.items()), flush=True)
     if not r['answered'] > 0:  # plant_sim counts answers within 100 periods only
         print(f"realtime {name:10s} {r['samples_per_s']:8.1f} samples/s  NO sample answered "
               f"within 100 periods; late samples {r['samples_late']:.0f}, overruns "
