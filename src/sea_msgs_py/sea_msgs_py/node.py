@@ -362,7 +362,9 @@ class LeanExecutor(rclpy.executors.SingleThreadedExecutor):
 
     def spin_once(self, timeout_sec: float | None = None) -> None:
         now = time.monotonic()
-        with self._tasks_lock:
+        with self._tasks_lock:  # rclpy's path leaves its finished handlers listed
+            if self._tasks:
+                self._tasks = [t for t in self._tasks if not t[0].done()]
             busy = bool(self._tasks)
         if self._plan is None:
             self._build_plan()
