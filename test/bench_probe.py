@@ -6,7 +6,6 @@ import time
 from collections.abc import Callable
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
@@ -15,14 +14,14 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
 
 from sea_msgs_py import contract, messages
-from sea_msgs_py.node import CONTROL_QOS
+from sea_msgs_py.node import CONTROL_QOS, make_executor
 
 
 class BenchProbe(Node):
     """Publishes ``reference(t)`` ahead of the /clock ticks (by stamp); records topics."""
 
     def __init__(self, reference: Callable[[float], float], period_s: float = 1e-3,
-                 lookahead_periods: int = 200) -> None:
+                 lookahead_periods: int = 1000) -> None:
         super().__init__('bench_probe')
         self.reference = reference
         self.period_ns = int(round(period_s * 1e9))
@@ -39,6 +38,10 @@ class BenchProbe(Node):
         self.current: list[tuple[int, float]] = []
         self.refs: list[tuple[int, float]] = []
         self.driver_status: list[tuple[int, str, str]] = []
+        # the nodes' executor: the probe takes every contract message and must keep up
+        # with the bench, or its references (ahead by ``lookahead``) run out
+        self._executor = make_executor()
+        self._executor.add_node(self)
         self._pub = self.create_publisher(WrenchStamped, contract.TOPIC_TORQUE_REFERENCE,
                                           CONTROL_QOS)
         self.create_subscription(Clock, contract.TOPIC_CLOCK, self._on_clock,
@@ -95,10 +98,14 @@ class BenchProbe(Node):
                 fault = {kv.key: kv.value for kv in s.values}.get('fault', '')
                 self.driver_status.append((time.monotonic_ns(), s.message, fault))
 
+    def destroy_node(self) -> None:
+        self._executor.shutdown()
+        super().destroy_node()
+
     def spin_until(self, predicate: Callable[[], bool], timeout_s: float) -> bool:
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
-            rclpy.spin_once(self, timeout_sec=0.01)
+            self._executor.spin_once(timeout_sec=0.01)
             if predicate():
                 return True
         return predicate()
