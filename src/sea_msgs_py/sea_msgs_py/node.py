@@ -321,18 +321,20 @@ class LeanExecutor(rclpy.executors.SingleThreadedExecutor):
     entities: its subscriptions and timers, eight parameter and description services,
     and one QoS-event handler per publisher and subscription.  This executor
 
-    * keeps the lists of subscriptions, timers, services and guard conditions (and the
+    * keeps the lists of subscriptions, timers, services, clients and guard conditions (and the
       wait set sized for them) until a node adds or destroys an entity (rclpy then
       triggers the executor's guard condition);
     * on each wait, re-adds only those handles, waits, and runs *every* ready callback
-      of that wait directly (timers, then subscriptions, services, guard conditions);
+      of that wait directly (timers, subscriptions, services, client responses, guard
+      conditions);
     * leaves the QoS-event handlers (incompatible-QoS warnings) out of the hot wait and
-      serves them, with anything else rclpy's own path knows (clients, tasks,
-      coroutine callbacks), with one pass of the SingleThreadedExecutor every
+      serves them, with what else rclpy's own path knows (tasks: coroutine callbacks,
+      a future's done-callbacks), with one pass of the SingleThreadedExecutor every
       ``generic_period_s`` of wall time, or at once while a task is pending.
 
-    A node with service clients (the sequencer) is served by the SingleThreadedExecutor
-    alone: this executor only speeds up the entity kinds it takes itself.
+    Measured (``docs/real-bench.md``): on a node carrying the driver's entities, a
+    ping-pong callback costs about 70 us of CPU against about 400 us with rclpy's
+    SingleThreadedExecutor.
     """
 
     def __init__(self, *, context: Any = None, generic_period_s: float = 0.5) -> None:
@@ -340,7 +342,6 @@ class LeanExecutor(rclpy.executors.SingleThreadedExecutor):
         self._generic_period_s = generic_period_s
         self._next_generic_s = 0.0
         self._plan: tuple[Any, ...] | None = None
-        self._delegate = False
 
     def _build_plan(self) -> None:
         nodes = self.get_nodes()
@@ -348,17 +349,19 @@ class LeanExecutor(rclpy.executors.SingleThreadedExecutor):
         timers = [t for n in nodes for t in n.timers]
         services = [s for n in nodes for s in n.services]
         guards = [g for n in nodes for g in n.guards]
-        self._delegate = any(True for n in nodes for _ in n.clients)
+        clients = [c for n in nodes for c in n.clients]
         own = [self._guard, self._sigint_gc]
-        wait_set = _rclpy.WaitSet(len(subs), len(guards) + len(own), len(timers), 0,
-                                  len(services), 0, self._context.handle)
+        wait_set = _rclpy.WaitSet(len(subs), len(guards) + len(own), len(timers),
+                                  len(clients), len(services), 0, self._context.handle)
         self._plan = (wait_set,
                       [s.handle for s in subs], [t.handle for t in timers],
                       [s.handle for s in services], [g.handle for g in guards + own],
+                      [c.handle for c in clients],
                       {s.handle.pointer: s for s in subs},
                       {t.handle.pointer: t for t in timers},
                       {s.handle.pointer: s for s in services},
-                      {g.handle.pointer: g for g in guards})
+                      {g.handle.pointer: g for g in guards},
+                      {c.handle.pointer: c for c in clients})
 
     def spin_once(self, timeout_sec: float | None = None) -> None:
         now = time.monotonic()
@@ -368,7 +371,7 @@ class LeanExecutor(rclpy.executors.SingleThreadedExecutor):
             busy = bool(self._tasks)
         if self._plan is None:
             self._build_plan()
-        if busy or self._delegate:
+        if busy:
             super().spin_once(timeout_sec)
             return
         if now >= self._next_generic_s:  # QoS events and the rest, now and then
@@ -382,8 +385,8 @@ class LeanExecutor(rclpy.executors.SingleThreadedExecutor):
             self._plan = None
 
     def _lean_pass(self, timeout_ns: int) -> None:
-        (wait_set, sub_h, timer_h, service_h, guard_h,
-         subs, timers, services, guards) = self._plan
+        (wait_set, sub_h, timer_h, service_h, guard_h, client_h,
+         subs, timers, services, guards, clients) = self._plan
         wait_set.clear_entities()
         for h in sub_h:
             wait_set.add_subscription(h)
@@ -393,6 +396,8 @@ class LeanExecutor(rclpy.executors.SingleThreadedExecutor):
             wait_set.add_service(h)
         for h in guard_h:
             wait_set.add_guard_condition(h)
+        for h in client_h:
+            wait_set.add_client(h)
         wait_set.wait(timeout_ns)
         if self._is_shutdown:
             return
@@ -422,6 +427,19 @@ class LeanExecutor(rclpy.executors.SingleThreadedExecutor):
             request, header = srv.handle.service_take_request(srv.srv_type.Request)
             if header is not None:
                 srv.send_response(srv.callback(request, srv.srv_type.Response()), header)
+        for ptr in wait_set.get_ready_entities('client'):
+            client = clients.get(ptr)
+            if client is None:
+                continue
+            header, response = client.handle.take_response(client.srv_type.Response)
+            if header is None:
+                continue
+            try:
+                future = client.get_pending_request(header.request_id.sequence_number)
+            except KeyError:  # the request was cancelled
+                continue
+            future._set_executor(self)  # its done-callbacks run as tasks
+            future.set_result(response)
         for ptr in ready_guards:
             gc = guards.get(ptr)
             if gc is not None and gc.callback is not None:
