@@ -174,7 +174,9 @@ def run_realtime(variant: Variant, rate_hz: float, duration_s: float,
         seq = _start(graph, variant, 'realtime', rate_hz, experiment, duration_s, True,
                      work / 'bags')
         t0 = time.monotonic()
-        watcher.spin_for(3.0)  # the plan's start (discovery, recorder) is not counted
+        # from the plant's first sampling report on (discovery and start-up not counted)
+        watcher.spin_for(30.0, until=lambda: 'samples' in watcher.status.get(
+            'sea/plant_sim', {}))
         cpu0, samples0 = _bench_cpu(graph), _number(
             watcher.status.get('sea/plant_sim', {}), 'samples')
         watcher.spin_for(duration_s + 60.0, until=lambda: not seq.alive())
