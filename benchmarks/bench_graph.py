@@ -385,7 +385,8 @@ def main(argv: list[str] | None = None) -> int:
             rate = run_lockstep(base, args.lockstep_s, record, args.experiment, work)
             label = 'with recorder' if record else 'no recorder'
             print(f'lockstep baseline   {label:14s} {rate:8.1f} cycles/s '
-                  f'({rate / args.rate_hz:.2f} x real time at 1 kHz)', flush=True)
+                  f'({rate / contract.CONTROL_RATE_HZ_DEFAULT:.2f} x real time at 1 kHz)',
+                  flush=True)
             out['lockstep'][f"baseline_{'rec' if record else 'norec'}"] = rate
         for name in args.levers:
             variant = Variant.lever(name)
