@@ -8,7 +8,8 @@ Measured in one run, on this machine, with whatever else it is doing:
   bag recorder.  From ``plant_sim``'s ``/diagnostics`` (measured at the hardware
   boundary): samples/s, late samples and overruns, the share of samples answered
   within one period, sample -> raw command latency median / p99 / max, late and
-  missing answers; from ``hw_driver``'s: missed periods and faults (watchdog trips).
+  missing answers; from ``hw_driver``'s: missed periods and faults (watchdog trips);
+  from ``/proc``: the CPU time per control period of each bench process.
 * **lockstep**: cycles/s (control periods per wall second while the plan runs) of
   the same graph with the recorder and without it (``record:=false``);
 * **floor**: an empty 4-hop cycle through three processes (stand-ins for plant,
