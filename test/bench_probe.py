@@ -21,7 +21,7 @@ class BenchProbe(Node):
     """Publishes ``reference(t)`` ahead of the /clock ticks (by stamp); records topics."""
 
     def __init__(self, reference: Callable[[float], float], period_s: float = 1e-3,
-                 lookahead_periods: int = 1000) -> None:
+                 lookahead_periods: int = 200) -> None:
         super().__init__('bench_probe')
         self.reference = reference
         self.period_ns = int(round(period_s * 1e9))
