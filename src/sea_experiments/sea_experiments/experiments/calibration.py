@@ -26,14 +26,12 @@ from .definition import ExperimentDefinition
 from .params import (
     PEAK_TORQUE_NM,
     ParamSpec,
-    check_peak,
     common_specs,
     controller_specs,
-    refuse,
     resolve_controller_gains,
 )
 from .plan import ControllerSettings, ExperimentPlan, PlanBuilder
-from .waveforms import ramp_evaluator
+from .waveforms import add_staircase, ramp_evaluator
 
 NAME = 'spring_calibration'
 
@@ -55,25 +53,10 @@ SPECS = common_specs(settle_s=0.0) + controller_specs(feedback='load_cell') + (
 def build(params: dict[str, Any], given: Mapping[str, Any]) -> ExperimentPlan:
     """Build the calibration plan from resolved parameters."""
     resolve_controller_gains(NAME, params, given)
-    step_nm, n_steps = params['step_nm'], params['n_steps']
-    interval_s, ramp_s = params['step_interval_s'], params['ramp_s']
-    check_peak(NAME, 'n_steps', n_steps * step_nm)
-    if ramp_s >= interval_s:
-        refuse(NAME, 'ramp_s', f'{ramp_s:g} s is not shorter than step_interval_s '
-               f'{interval_s:g} s: the level would never be held')
-    check_peak(NAME, 'step_nm', step_nm)
-
     plan = PlanBuilder()
     plan.add('settle', params['settle_s'], 'zero', 'settle')
-    previous_nm = 0.0
-    for k in range(1, n_steps + 1):
-        level_nm = k * step_nm
-        start_s = plan.t_s
-        plan.add(f'step_{k:02d}', interval_s, 'step', 'measure',
-                 {'step_index': k, 'level_nm': level_nm, 'previous_nm': previous_nm,
-                  'ramp_s': ramp_s, 'settled_from_s': start_s + ramp_s},
-                 reference_nm=ramp_evaluator(start_s, ramp_s, previous_nm, level_nm))
-        previous_nm = level_nm
+    previous_nm = add_staircase(plan, NAME, params, hold_param='step_interval_s',
+                                segment='step', index_key='step_index')
     plan.add('unload', params['unload_s'], 'step', 'transition',
              {'from_nm': previous_nm, 'to_nm': 0.0, 'ramp_s': params['unload_s']},
              reference_nm=ramp_evaluator(plan.t_s, params['unload_s'], previous_nm, 0.0))

@@ -33,11 +33,10 @@ from .params import (
     check_peak,
     common_specs,
     controller_specs,
-    refuse,
     resolve_controller_gains,
 )
 from .plan import ControllerSettings, ExperimentPlan, PlanBuilder
-from .waveforms import ramp_evaluator
+from .waveforms import add_staircase
 
 PRESSURE_STEP_HOLD = 'pressure_step_hold'
 SLOW_TRIANGLE = 'slow_triangle'
@@ -64,25 +63,10 @@ TRIANGLE_SPECS = common_specs(settle_s=0.5) + controller_specs(feedback='spring'
 def build_step_hold(params: dict[str, Any], given: Mapping[str, Any]) -> ExperimentPlan:
     """Staircase of held torque levels up and back down (closed loop, fixed end)."""
     resolve_controller_gains(PRESSURE_STEP_HOLD, params, given)
-    step_nm, n_steps = params['step_nm'], params['n_steps']
-    hold_s, ramp_s = params['hold_s'], params['ramp_s']
-    check_peak(PRESSURE_STEP_HOLD, 'n_steps', n_steps * step_nm)
-    if ramp_s >= hold_s:
-        refuse(PRESSURE_STEP_HOLD, 'ramp_s', f'{ramp_s:g} s is not shorter than hold_s '
-               f'{hold_s:g} s: the level would never be held')
-    levels = [k * step_nm for k in range(1, n_steps + 1)]
-    levels += levels[-2::-1] + [0.0]
     plan = PlanBuilder()
     plan.add('settle', params['settle_s'], 'zero', 'settle')
-    previous = 0.0
-    for k, level in enumerate(levels, start=1):
-        start_s = plan.t_s
-        plan.add(f'hold_{k:02d}', hold_s, 'step', 'measure',
-                 {'index': k, 'level_nm': level, 'previous_nm': previous, 'ramp_s': ramp_s,
-                  'direction': 'up' if level > previous else 'down',
-                  'settled_from_s': start_s + ramp_s},
-                 reference_nm=ramp_evaluator(start_s, ramp_s, previous, level))
-        previous = level
+    add_staircase(plan, PRESSURE_STEP_HOLD, params, hold_param='hold_s', segment='hold',
+                  index_key='index', down=True)
     return plan.build(name=PRESSURE_STEP_HOLD, params=params, output_mode='fixed',
                       control='closed_loop',
                       controller=ControllerSettings.from_params('robot_in_control', params),

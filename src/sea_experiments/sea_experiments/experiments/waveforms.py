@@ -1,18 +1,27 @@
 """Waveform building blocks of the experiments (pure numpy, no ROS).
 
-Every ``*_evaluator`` returns a function of absolute time (s, array) for one segment.
+Every ``*_evaluator`` returns a function of absolute time (s, array) for one segment;
+:func:`add_staircase` appends a staircase of held, ramped torque levels to a plan (the
+spring calibration's and the pressure step-hold's one builder).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .params import check_peak, refuse
+
+if TYPE_CHECKING:
+    from .plan import PlanBuilder
+
 __all__ = [
     'MultisineDesign',
+    'add_staircase',
     'bandlimited_noise',
     'constant_evaluator',
     'design_multisine',
@@ -22,6 +31,7 @@ __all__ = [
     'sine_amplitude_nm',
     'sine_evaluator',
     'smoothstep',
+    'staircase_levels_nm',
     'whole_cycles',
 ]
 
@@ -46,6 +56,50 @@ def ramp_evaluator(start_s: float, duration_s: float, from_value: float,
         return constant_evaluator(to_value)
     delta = to_value - from_value
     return lambda t: from_value + delta * smoothstep((np.asarray(t) - start_s) / duration_s)
+
+
+def staircase_levels_nm(step_nm: float, n_steps: int, down: bool = False) -> list[float]:
+    """Levels ``step_nm, 2 step_nm, ..., n_steps step_nm`` (N·m); with ``down`` the same
+    levels back down, ending at zero."""
+    levels = [k * step_nm for k in range(1, n_steps + 1)]
+    if down:
+        levels += levels[-2::-1] + [0.0]
+    return levels
+
+
+def add_staircase(plan: PlanBuilder, experiment: str, params: Mapping[str, Any], *,
+                  hold_param: str, segment: str, index_key: str, down: bool = False) -> float:
+    """Append a staircase of held torque levels to ``plan`` and return the last level.
+
+    The levels are :func:`staircase_levels_nm` of ``params['step_nm']`` and
+    ``params['n_steps']``; each is a ``step``/``measure`` segment named
+    ``f'{segment}_{k:02d}'`` of ``params[hold_param]`` seconds (ramp included), its
+    reference a raised-cosine ramp of ``params['ramp_s']`` from the previous level
+    (:func:`ramp_evaluator`).  Segment metadata: ``index_key`` (k from 1), ``level_nm``,
+    ``previous_nm``, ``ramp_s``, with ``down`` also ``direction`` (``up``/``down``), and
+    ``settled_from_s`` (the end of the ramp).
+
+    Refuses (``ExperimentParameterError`` of ``experiment``) a top level above the bench's
+    peak torque (parameter ``n_steps``) and a ramp not shorter than the hold (``ramp_s``).
+    """
+    step_nm, n_steps = params['step_nm'], params['n_steps']
+    hold_s, ramp_s = params[hold_param], params['ramp_s']
+    check_peak(experiment, 'n_steps', n_steps * step_nm)
+    if ramp_s >= hold_s:
+        refuse(experiment, 'ramp_s', f'{ramp_s:g} s is not shorter than {hold_param} '
+               f'{hold_s:g} s: the level would never be held')
+    previous_nm = 0.0
+    for k, level_nm in enumerate(staircase_levels_nm(step_nm, n_steps, down), start=1):
+        start_s = plan.t_s
+        meta: dict[str, Any] = {index_key: k, 'level_nm': level_nm, 'previous_nm': previous_nm,
+                                'ramp_s': ramp_s}
+        if down:
+            meta['direction'] = 'up' if level_nm > previous_nm else 'down'
+        meta['settled_from_s'] = start_s + ramp_s
+        plan.add(f'{segment}_{k:02d}', hold_s, 'step', 'measure', meta,
+                 reference_nm=ramp_evaluator(start_s, ramp_s, previous_nm, level_nm))
+        previous_nm = level_nm
+    return previous_nm
 
 
 def sine_evaluator(start_s: float, frequency_hz: float, amplitude_nm: float) -> Evaluator:
