@@ -101,11 +101,23 @@ def experiment_plans(names: Sequence[str] | None = None) -> dict[str, Experiment
 @dataclass(frozen=True)
 class TrueEffect:
     """One drawn effect: the candidate it belongs to and its value in that candidate's
-    parameter (NaN when the form differs so much that no single value is 'true')."""
+    parameter (NaN when the form differs so much that no single value is 'true').
+
+    ``alternatives``: other candidates that name the same physical change in another of
+    the library's laws (the emulator's leakage is laminar *and* sqrt(dp): ``pump_leakage``
+    and ``orifice_leakage`` are both true names of it).  Naming one of them counts as
+    naming the effect; the parameter error is of ``candidate`` only (the value is in its
+    parameter)."""
 
     candidate: str
     value: float
     exact_form: bool = True
+    alternatives: tuple[str, ...] = ()
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The candidate and its alternatives."""
+        return (self.candidate, *self.alternatives)
 
 
 @dataclass(frozen=True)
@@ -396,9 +408,21 @@ class CaseResult:
     diagnosis: Diagnosis | None = field(default=None, repr=False)
 
     def to_dict(self) -> dict:
-        return {'case': self.case.to_dict(), 'verdict': self.verdict,
-                'selected': self.selected, 'top1': self.top1, 'scores': self.scores,
-                'wall_s': self.wall_s}
+        out = {'case': self.case.to_dict(), 'verdict': self.verdict,
+               'selected': self.selected, 'top1': self.top1, 'scores': self.scores,
+               'wall_s': self.wall_s}
+        if self.diagnosis is not None:
+            # enough of the diagnosis to score the case again under other rules
+            dg = self.diagnosis
+            out['summary'] = dg.summary
+            out['ranking'] = [
+                {'name': f.name, 'values': list(f.values), 'delta_bic': f.delta_bic,
+                 'held_gap_removed': f.held_gap_removed,
+                 'at_bound': any(e.at_bound for e in f.estimates)} for f in dg.ranking]
+            out['ambiguity'] = [{'term': a['term'], 'members': a['members'],
+                                 'experiments': [e['experiment'] for e in a['experiments']]}
+                                for a in dg.ambiguity]
+        return out
 
 
 def _fit_value(dg: Diagnosis, name: str) -> float | None:
@@ -430,6 +454,7 @@ def score_case(case: Case, dg: Diagnosis, period_ms: float = 1.0) -> dict[str, A
     """Scores of one case (see the module docstring)."""
     selected = dg.selected_names()
     true = [e.candidate for e in case.effects]
+    true_names = {n for e in case.effects for n in e.names}
     out: dict[str, Any] = {'category': case.category, 'true': true}
     out['at_bound_terms'] = [s['name'] for s in dg.selected
                              if any(e.get('at_bound') for e in s['estimates'])]
@@ -446,9 +471,9 @@ def score_case(case: Case, dg: Diagnosis, period_ms: float = 1.0) -> dict[str, A
         out['reported_unexplained'] = dg.verdict != EXPLAINED
         out['ambiguity'] = _ambiguity(dg)
         return out
-    out['top1_correct'] = bool(selected) and selected[0] in true
-    out['all_true_selected'] = all(t in selected for t in true)
-    out['extra_terms'] = [s for s in selected if s not in true]
+    out['top1_correct'] = bool(selected) and selected[0] in true_names
+    out['all_true_selected'] = all(any(n in selected for n in e.names) for e in case.effects)
+    out['extra_terms'] = [s for s in selected if s not in true_names]
     out['false_terms'] = out['extra_terms']
     out['ambiguity'] = _ambiguity(dg)
     errors = {e.candidate: _param_error(e, _fit_value(dg, e.candidate), period_ms)
@@ -460,8 +485,10 @@ def score_case(case: Case, dg: Diagnosis, period_ms: float = 1.0) -> dict[str, A
     if not out['held_gap_significant']:
         out['held_gap_removed_true'] = None   # the held-out runs do not show the effect
     elif len(true) == 1:
-        fit = next((f for f in dg.ranking if f.name == true[0]), None)
-        out['held_gap_removed_true'] = fit.held_gap_removed if fit is not None else None
+        # the true effect fitted alone, in the best of its names (laws) the library has
+        fits = [f for f in dg.ranking if f.name in case.effects[0].names]
+        out['held_gap_removed_true'] = (max(f.held_gap_removed for f in fits) if fits
+                                        else None)
     elif out['all_true_selected']:
         after = dg.gap_after['held_out'].get('overall_excess_nrmse') or 0.0
         out['held_gap_removed_true'] = 1.0 - after / before if before > 0 else None
@@ -663,6 +690,14 @@ def _leak(factor: float) -> dict[str, float]:
             'leak_turbulent_m3_per_s_sqrtpa': h.leak_turbulent_m3_per_s_sqrtpa * factor}
 
 
+def _leak_effect(factor: float) -> TrueEffect:
+    """The emulator's leakage x ``factor`` (laminar and sqrt(dp) alike): true names
+    ``pump_leakage`` (value: the volumetric efficiency at the nominal point) and
+    ``orifice_leakage`` (the library's sqrt(dp) law)."""
+    alternatives = ('orifice_leakage',) if 'orifice_leakage' in EFFECTS else ()
+    return TrueEffect('pump_leakage', _eta_v(_leak(factor)), False, alternatives)
+
+
 def other_cases() -> list[Case]:
     """Cases on the independent bench (:mod:`sea_diagnosis.other_bench`).
 
@@ -671,17 +706,18 @@ def other_cases() -> list[Case]:
     air, Dahl softening spring).  A true value is given where one is comparable with the
     candidate's parameter (leakage: the volumetric efficiency at 40 bar and 188 rad/s;
     friction: the factor on every level; air: the free fraction at 1 atm; stiffness: true /
-    calibrated; hysteresis: the Dahl band, N·m; delay: periods).  Effects without a
-    candidate of that name (dead band, hose compliance, backlash, amplifier gain, current
-    loop, pump mechanical efficiency) are out of library unless the library gains one.
+    calibrated; hysteresis: the Dahl band, N·m; delay: periods; backlash: the total play,
+    rad).  The leakage is named truly by either leakage law of the library
+    (:attr:`TrueEffect.alternatives`).  An effect whose candidate (by the name given here)
+    is not in the library is out of library: the current clip always (no candidate has a
+    clip); dead band, hose compliance, backlash, amplifier gain, current loop and pump
+    mechanical efficiency only while the library lacks their candidates.
     """
     k_cal = 160.0
     nan = float('nan')
     singles: list[tuple[str, dict[str, Any], tuple[TrueEffect, ...], int, str]] = [
-        ('o_leakage_large', _leak(4.0), (TrueEffect('pump_leakage', _eta_v(_leak(4.0)), False),),
-         0, 'laminar + sqrt leakage x 4'),
-        ('o_leakage_small', _leak(2.0), (TrueEffect('pump_leakage', _eta_v(_leak(2.0)), False),),
-         0, 'laminar + sqrt leakage x 2'),
+        ('o_leakage_large', _leak(4.0), (_leak_effect(4.0),), 0, 'laminar + sqrt leakage x 4'),
+        ('o_leakage_small', _leak(2.0), (_leak_effect(2.0),), 0, 'laminar + sqrt leakage x 2'),
         ('o_air_2pct', {'air_fraction': 0.02}, (TrueEffect('entrained_air', 0.02, False),), 0,
          'polytropic n 1.2, dissolving above 30 bar'),
         ('o_air_3pct', {'air_fraction': 0.03}, (TrueEffect('entrained_air', 0.03, False),), 0,
@@ -704,13 +740,16 @@ def other_cases() -> list[Case]:
          'rotation-sensor dead band of 1 N·m of spring torque'),
         ('o_hose_compliance', {'hose_bulk_modulus_pa': 3.0e8}, 'hose_compliance',
          'rubber hose: line compliance about doubled'),
-        ('o_backlash', {'backlash_rad': 0.01}, 'backlash', 'spring-coupling backlash 0.57 deg'),
+        ('o_backlash', {'backlash_rad': 0.01}, 'spring_backlash',
+         'spring-coupling backlash 0.57 deg'),
         ('o_amplifier_gain', {'amplifier_gain_factor': 0.85}, 'amplifier_gain',
          'amplifier gives 85 % of the commanded current'),
         ('o_current_loop', {'current_loop_bandwidth_hz': 12.0}, 'current_loop_lag',
          'current loop 12 Hz (a lag)'),
         ('o_pump_mech_eff', {'pump_pressure_friction': 0.2}, 'pump_mechanical_efficiency',
          'pump friction grows with the pressure (mechanical efficiency 0.83 at 40 bar)'),
+        ('o_current_clip', {'current_limit_a': 3.0}, 'current_limit',
+         'amplifier clips the current at 3 A (driver limit 12 A): no candidate has a clip'),
     ]
     cases: list[Case] = []
     seeds = iter(range(301, 1000))
@@ -719,19 +758,22 @@ def other_cases() -> list[Case]:
                           'healthy bench, other noise seed', 'other'))
     for name, over, effects, delay, note in singles:
         cases.append(Case(name, 'single', effects, over, delay, next(seeds), note, 'other'))
+    # comparable true values of the effects the library has a candidate for (else NaN):
+    # backlash as total play (the emulator's dead zone of backlash_rad, as the candidate's)
+    comparable = {'spring_backlash': 0.01}
     for name, over, cand, note in ool:
         in_lib = cand in EFFECTS
-        effects = (TrueEffect(cand, nan, False),) if in_lib else ()
+        effects = (TrueEffect(cand, comparable.get(cand, nan), False),) if in_lib else ()
         cases.append(Case(name, 'single' if in_lib else 'out_of_library', effects, over, 0,
                           next(seeds), note, 'other'))
     leak_air = {**_leak(4.0), 'air_fraction': 0.02}
     cases.append(Case('o_leakage+air', 'combination',
-                      (TrueEffect('pump_leakage', _eta_v(_leak(4.0)), False),
-                       TrueEffect('entrained_air', 0.02, False)), leak_air, 0, next(seeds),
+                      (_leak_effect(4.0), TrueEffect('entrained_air', 0.02, False)),
+                      leak_air, 0, next(seeds),
                       'leakage x 4, air 2 %', 'other'))
     thesis = {**_leak(5.0), 'air_fraction': 0.02, **_scaled('vane', 10.0),
               'spring_deadband_rad': 1.0 / k_cal}
-    effects = [TrueEffect('pump_leakage', _eta_v(_leak(5.0)), False),
+    effects = [_leak_effect(5.0),
                TrueEffect('entrained_air', 0.02, False),
                TrueEffect('actuator_friction', 10.0, False)]
     if 'sensor_deadband' in EFFECTS:
