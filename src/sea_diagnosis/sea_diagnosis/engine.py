@@ -11,8 +11,9 @@ YAML plus overrides) and returns a :class:`Diagnosis`:
    and the where-analysis (:mod:`.locate`).  No significant gap -> stop and say so.
 3. **Candidates, one at a time** (in parallel).  First a *screening*: every candidate
    scored on the training runs at a few points of its range (:data:`SCREEN_U_1D`,
-   :data:`SCREEN_U_2D`, its no-effect value and the values read off the data: 3 to 7
-   simulations per run instead of about 25).  The ``screen_keep`` best by screened
+   :data:`SCREEN_U_2D`, its no-effect value, for one parameter the grid points next to
+   it (:data:`SCREEN_NEAR_U`) and the values read off the data: 3 to 7 simulations per
+   run instead of about 25).  The ``screen_keep`` best by screened
    ΔBIC are fitted fully, plus every other one whose screened ΔBIC is negative and within
    ``screen_margin`` of the last one kept (the coarse scan cannot tell those apart).  The
    screened points seed the full fit (none is simulated twice).  Each candidate kept is
@@ -90,6 +91,11 @@ AMBIGUOUS = 'ambiguous'
 SCREEN_U_1D = (0.2, 0.5, 0.8)
 """Unit coordinates of a one-parameter candidate's screening (points of the default
 11-point grid of the full fit, so they are reused there)."""
+SCREEN_NEAR_U = 0.1
+"""A one-parameter candidate is also screened one grid step (of the 11-point grid) on
+each side of its no-effect value: a moderate change next to it (a spring 15 % softer,
+whose no-effect value 1.0 sits at u = 0.5 of [0.4, 1.6]) is otherwise screened only at
+the far points, overshoots there and is screened out."""
 SCREEN_U_2D = ((0.25, 0.25), (0.25, 0.75), (0.75, 0.25), (0.75, 0.75), (0.5, 0.5))
 """Unit coordinates of a two-parameter candidate's screening (points of the 5 x 5 grid)."""
 AMBIGUITY_GAIN = 0.10
@@ -412,9 +418,14 @@ def _screen_task(args: tuple[str, tuple, int]) -> Screening:
     defs = cand.param_defs(ctx.cand_ctx)
     points: list[tuple[float, ...]] = []
     none_values = nominal_values(cand, before, ctx.cand_ctx)
+    grid = [(u,) for u in SCREEN_U_1D] if len(defs) == 1 else list(SCREEN_U_2D)
     if all(math.isfinite(v) and d.lower <= v <= d.upper for v, d in zip(none_values, defs)):
         points.append(tuple(float(v) for v in none_values))
-    grid = [(u,) for u in SCREEN_U_1D] if len(defs) == 1 else list(SCREEN_U_2D)
+        if len(defs) == 1:
+            # the grid points next to the no-effect value, on each side
+            u0 = round(defs[0].to_unit(none_values[0]) / SCREEN_NEAR_U) * SCREEN_NEAR_U
+            grid += [(round(u, 10),) for u in (u0 - SCREEN_NEAR_U, u0 + SCREEN_NEAR_U)
+                     if 0.0 <= u <= 1.0 and all(abs(u - g) > 1e-9 for g in SCREEN_U_1D)]
     points += [tuple(d.from_unit(u) for d, u in zip(defs, us)) for us in grid]
     points += [tuple(float(x) for x in h)
                for h in cand.hints([ctx.runs[i] for i in ctx.train], ctx.cand_ctx)
