@@ -988,7 +988,7 @@ def run_other_case(case: Case, calibration: Calibration, *,
                       time.perf_counter() - t0, dg)
 
 
-QUICK_EXACT = ('pump_leakage_1', 'control_1', 'current_loop_lag')
+QUICK_EXACT = ('pump_leakage_1', 'control_1', 'current_saturation')
 """The quick exact-form set: one effect, a control, one effect outside the library."""
 QUICK_OTHER = ('o_control_1', 'o_delay_5ms', 'o_backlash')
 """The quick other-bench set (tests, a first look): a control, a single effect the library
