@@ -990,6 +990,6 @@ def run_other_case(case: Case, calibration: Calibration, *,
 
 QUICK_EXACT = ('pump_leakage_1', 'control_1', 'current_saturation')
 """The quick exact-form set: one effect, a control, one effect outside the library."""
-QUICK_OTHER = ('o_control_1', 'o_delay_5ms', 'o_backlash')
+QUICK_OTHER = ('o_control_1', 'o_delay_5ms', 'o_current_clip')
 """The quick other-bench set (tests, a first look): a control, a single effect the library
 has a candidate for, an effect outside it."""
