@@ -93,9 +93,10 @@ SCREEN_U_1D = (0.2, 0.5, 0.8)
 11-point grid of the full fit, so they are reused there)."""
 SCREEN_NEAR_U = 0.1
 """A one-parameter candidate is also screened one grid step (of the 11-point grid) on
-each side of its no-effect value: a moderate change next to it (a spring 15 % softer,
-whose no-effect value 1.0 sits at u = 0.5 of [0.4, 1.6]) is otherwise screened only at
-the far points, overshoots there and is screened out."""
+each side of its no-effect value, then at the minimum of the parabola through those
+three points when it lies between them: a moderate change next to the no-effect value (a
+spring 15 % or 5 % softer, whose no-effect value 1.0 sits at u = 0.5 of [0.4, 1.6]) is
+otherwise screened only at the far points, overshoots there and is screened out."""
 SCREEN_U_2D = ((0.25, 0.25), (0.25, 0.75), (0.75, 0.25), (0.75, 0.75), (0.5, 0.5))
 """Unit coordinates of a two-parameter candidate's screening (points of the 5 x 5 grid)."""
 AMBIGUITY_GAIN = 0.10
@@ -419,13 +420,15 @@ def _screen_task(args: tuple[str, tuple, int]) -> Screening:
     points: list[tuple[float, ...]] = []
     none_values = nominal_values(cand, before, ctx.cand_ctx)
     grid = [(u,) for u in SCREEN_U_1D] if len(defs) == 1 else list(SCREEN_U_2D)
+    near: list[float] = []
     if all(math.isfinite(v) and d.lower <= v <= d.upper for v, d in zip(none_values, defs)):
         points.append(tuple(float(v) for v in none_values))
         if len(defs) == 1:
             # the grid points next to the no-effect value, on each side
             u0 = round(defs[0].to_unit(none_values[0]) / SCREEN_NEAR_U) * SCREEN_NEAR_U
-            grid += [(round(u, 10),) for u in (u0 - SCREEN_NEAR_U, u0 + SCREEN_NEAR_U)
-                     if 0.0 <= u <= 1.0 and all(abs(u - g) > 1e-9 for g in SCREEN_U_1D)]
+            near = [round(u, 10) for u in (u0 - SCREEN_NEAR_U, u0 + SCREEN_NEAR_U)
+                    if 0.0 <= u <= 1.0]
+            grid += [(u,) for u in near if all(abs(u - g) > 1e-9 for g in SCREEN_U_1D)]
     points += [tuple(d.from_unit(u) for d, u in zip(defs, us)) for us in grid]
     points += [tuple(float(x) for x in h)
                for h in cand.hints([ctx.runs[i] for i in ctx.train], ctx.cand_ctx)
@@ -436,11 +439,39 @@ def _screen_task(args: tuple[str, tuple, int]) -> Screening:
         if key not in seen:
             new = terms[:position] + [(name, values)] + terms[position:]
             seen[key] = ctx.neg2ll(build_model(ctx.nominal, new, ctx.cand_ctx), ctx.train)
+    if len(near) == 2 and defs[0].scale != 'int':
+        # a small change next to the no-effect value: one parabolic step through the
+        # no-effect value and its two near points (a point of the full fit, too)
+        d = defs[0]
+        us = [d.to_unit(none_values[0])] + near
+        js = [seen[(round(d.from_unit(u), 12),) if u in near
+                   else tuple(round(float(v), 12) for v in none_values)][0] for u in us]
+        u_star = _parabola_vertex(us, js)
+        if u_star is not None and min(near) < u_star < max(near) and all(
+                abs(u_star - u) > 1e-3 for u in us):
+            value = (float(d.from_unit(u_star)),)
+            new = terms[:position] + [(name, value)] + terms[position:]
+            seen[(round(value[0], 12),)] = ctx.neg2ll(
+                build_model(ctx.nominal, new, ctx.cand_ctx), ctx.train)
     best = min(seen, key=lambda k: seen[k][0])
     base_score, _ = ctx.neg2ll(build_model(ctx.nominal, terms, ctx.cand_ctx), ctx.train)
     log_n = math.log(max(sum(ctx.n_eff[i] for i in ctx.train), 2.0))
     delta = seen[best][0] - base_score + len(defs) * log_n
     return Screening(name, best, float(delta), seen, time.perf_counter() - t0)
+
+
+def _parabola_vertex(us: Sequence[float], js: Sequence[float]) -> float | None:
+    """Abscissa of the minimum of the parabola through three points (None when it has
+    no minimum)."""
+    (u1, u2, u3), (j1, j2, j3) = us, js
+    den = (u1 - u2) * (u1 - u3) * (u2 - u3)
+    if den == 0.0:
+        return None
+    a = (u3 * (j2 - j1) + u2 * (j1 - j3) + u1 * (j3 - j2)) / den
+    b = (u3 ** 2 * (j1 - j2) + u2 ** 2 * (j3 - j1) + u1 ** 2 * (j2 - j3)) / den
+    if not a > 0.0:
+        return None
+    return -b / (2.0 * a)
 
 
 def _screen(pool: _Pool, ctx: _Context, opts: DiagnosisOptions, terms: Terms,
