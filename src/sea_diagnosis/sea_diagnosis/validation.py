@@ -979,9 +979,10 @@ def run_other_case(case: Case, calibration: Calibration, *,
     floor = calibration.healthy_gap_calibrated
     before = scores['held_gap_before']
     removed = scores.get('held_gap_removed_true')
-    if floor is not None and removed is not None and before > floor:
+    if floor is not None and removed is not None and before - floor > dg.options['gap_tol']:
         # of the change since the healthy bench only (the form gap left by the
-        # calibration is not the case's effect)
+        # calibration is not the case's effect); not scored when the change itself is
+        # within the tolerance (the ratio of two small numbers says nothing)
         scores['held_change_removed_true'] = removed * before / (before - floor)
     return CaseResult(case, dg.verdict, dg.selected_names(),
                       dg.selected_names()[0] if dg.selected else None, scores,
