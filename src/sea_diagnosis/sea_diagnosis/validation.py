@@ -707,11 +707,12 @@ def other_cases() -> list[Case]:
     candidate's parameter (leakage: the volumetric efficiency at 40 bar and 188 rad/s;
     friction: the factor on every level; air: the free fraction at 1 atm; stiffness: true /
     calibrated; hysteresis: the Dahl band, N·m; delay: periods; backlash: the total play,
-    rad).  The leakage is named truly by either leakage law of the library
-    (:attr:`TrueEffect.alternatives`).  An effect whose candidate (by the name given here)
-    is not in the library is out of library: the current clip always (no candidate has a
-    clip); dead band, hose compliance, backlash, amplifier gain, current loop and pump
-    mechanical efficiency only while the library lacks their candidates.
+    rad; amplifier gain: the factor; current loop: its bandwidth, Hz).  The leakage is
+    named truly by either leakage law of the library (:attr:`TrueEffect.alternatives`).
+    An effect whose candidate (by the name given here) is not in the library is out of
+    library: the current clip always (no candidate has a clip); dead band, hose
+    compliance, backlash, amplifier gain, current loop and pump mechanical efficiency only
+    while the library lacks their candidates.
     """
     k_cal = 160.0
     nan = float('nan')
@@ -759,8 +760,9 @@ def other_cases() -> list[Case]:
     for name, over, effects, delay, note in singles:
         cases.append(Case(name, 'single', effects, over, delay, next(seeds), note, 'other'))
     # comparable true values of the effects the library has a candidate for (else NaN):
-    # backlash as total play (the emulator's dead zone of backlash_rad, as the candidate's)
-    comparable = {'spring_backlash': 0.01}
+    # backlash as total play (the emulator's dead zone of backlash_rad, as the candidate's);
+    # amplifier gain as the factor on the healthy gain; current loop as its bandwidth
+    comparable = {'spring_backlash': 0.01, 'amplifier_gain': 0.85, 'current_loop_lag': 12.0}
     for name, over, cand, note in ool:
         in_lib = cand in EFFECTS
         effects = (TrueEffect(cand, comparable.get(cand, nan), False),) if in_lib else ()
