@@ -202,6 +202,13 @@ class HardwareDriverNode(Node):
             return
         stamp = messages.stamp_ns(msg.header.stamp)
         ahead = self._latest_sample_ns is None or stamp > self._latest_sample_ns
+        if self.claim.observe(stamp, torque, ahead):  # message-level second source
+            if self.claim.conflict is not None:
+                self.get_logger().error(f'second writer on {contract.TOPIC_MOTOR_COMMAND}: '
+                                        f'{self.claim.conflict}; every command is refused '
+                                        'until the commands agree again')
+            self.core.owner_condition(self.claim.second_writer())
+            self._report_faults()
         if not self.claim.accepts(ahead):
             self.get_logger().warn(f'motor command refused: {self.claim.last_refusal} '
                                    f'({self.claim.refused_total} refused so far)',
@@ -375,6 +382,9 @@ class HardwareDriverNode(Node):
                   'command_owner': self.claim.command_owner,
                   'command_mode': self.claim.mode,
                   'second_writers': ', '.join(self.claim.foreign),
+                  'command_conflict': self.claim.conflict or '',
+                  'command_conflicts_total': self.claim.conflicts_total,
+                  'unnamed_writers_tolerated': self.claim.unknown_tolerated,
                   'second_writers_seen': ', '.join(sorted(self.claim.seen_foreign)),
                   'commands_refused_total': self.claim.refused_total,
                   'commands_refused_ahead': self.claim.refused_ahead,
