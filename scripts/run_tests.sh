@@ -15,11 +15,7 @@ rm -rf build/_system_tests
 colcon test --parallel-workers 2 --event-handlers console_direct- console_cohesion+ summary+ \
   --pytest-args -p no:cacheprovider || rc=$?
 mkdir -p build/_system_tests
-# The system tests run real processes whose start depends on DDS discovery timing: a
-# failure is run again up to twice (pytest-rerunfailures, a colcon-core dependency) and
-# reported as a rerun; a test that fails three times fails the run.
 python -m pytest test -p no:cacheprovider --junitxml=build/_system_tests/pytest.xml -q \
-  --reruns 2 --reruns-delay 2 \
   || rc=$?
 colcon test-result --verbose || rc=$?
 exit $rc

@@ -34,7 +34,7 @@ import pytest
 import rclpy
 from bench_probe import series
 from sensor_msgs.msg import JointState
-from test_driver_reset import TRACK_NM, ResetProbe, mean_spring_after
+from test_driver_reset import TRACK_NM, ResetProbe, assert_resumes, mean_spring_after
 
 from sea_experiments import bench
 from sea_experiments.graph import ros_args
@@ -90,18 +90,6 @@ def reset_when_clear(probe: ResetProbe, words: str, tries: int = 100):
         assert words in answer.message, answer.message
         probe.settle(0.1)
     raise AssertionError(f'reset never succeeded: {answer.message}')
-
-
-def assert_resumes(probe: ResetProbe, reset_ns: int) -> None:
-    """After a reset the output is enabled again and the spring tracks ``TRACK_NM``."""
-    probe.settle(1.5)
-    enabled = probe.enabled_after(reset_ns)
-    assert enabled.size and enabled.max() == 1.0, 'motion never resumed after the reset'
-    first = int(np.argmax(enabled == 1.0))
-    assert first <= 200, f'output resumed only {first} periods after the reset'
-    assert enabled[first:].min() == 1.0
-    assert mean_spring_after(probe, reset_ns * 1e-9 + 1.0, probe.sim_time_s) == \
-        pytest.approx(TRACK_NM, abs=3.0)
 
 
 def test_stale_sensors_and_sensor_out_of_range_faults_reset_through_the_service(

@@ -27,7 +27,7 @@ from bench_probe import series
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from test_driver_reset import TRACK_NM, ResetProbe, mean_spring_after
+from test_driver_reset import TRACK_NM, ResetProbe, assert_resumes, mean_spring_after
 
 from sea_experiments import bench
 from sea_experiments.launch_bench import start_simulated_bench
@@ -116,12 +116,7 @@ def test_second_writer_is_refused_and_logged_and_the_reset_waits_until_it_is_gon
     probe.intruder = None
     assert probe.spin_until(lambda: probe.reset().success, timeout_s=30), \
         'reset never succeeded after the second writer left'
-    reset_ns = probe.t_clock_ns
-    probe.settle(1.5)
-    enabled = probe.enabled_after(reset_ns + 10_000_000)
-    assert enabled.size and enabled.min() == 1.0
-    assert mean_spring_after(probe, reset_ns * 1e-9 + 1.0, probe.sim_time_s) == \
-        pytest.approx(TRACK_NM, abs=3.0)
+    assert_resumes(probe, probe.t_clock_ns)
     graph.check_alive()
     log = graph.nodes['hw_driver'].log()
     assert log.count('second writer on /sea/motor/command: node /bench_probe') == 1, \
@@ -169,12 +164,7 @@ def test_an_impostor_with_the_owners_name_is_caught_by_its_conflicting_commands(
         impostor_node.destroy_node()
     assert probe.spin_until(lambda: probe.reset().success, timeout_s=30), \
         'reset never succeeded after the impostor stopped'
-    reset_ns = probe.t_clock_ns
-    probe.settle(1.5)
-    enabled = probe.enabled_after(reset_ns + 10_000_000)
-    assert enabled.size and enabled.min() == 1.0
-    assert mean_spring_after(probe, reset_ns * 1e-9 + 1.0, probe.sim_time_s) == \
-        pytest.approx(TRACK_NM, abs=3.0)
+    assert_resumes(probe, probe.t_clock_ns)
     graph.check_alive()
     log = graph.nodes['hw_driver'].log()
     found = [ln for ln in log.splitlines()

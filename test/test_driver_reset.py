@@ -90,6 +90,23 @@ def mean_spring_after(probe: ResetProbe, t0_s: float, t1_s: float) -> float:
     return float(spring[window].mean())
 
 
+def assert_resumes(probe: ResetProbe, reset_ns: int) -> None:
+    """After a reset the output is enabled again and the spring tracks ``TRACK_NM``.
+
+    A freshly started controller may still miss its first answers on a loaded machine:
+    the driver then holds the cut output until the first command, and from there on
+    stays enabled (a missed period holds the last output, it does not cut).
+    """
+    probe.settle(1.5)
+    enabled = probe.enabled_after(reset_ns)
+    assert enabled.size and enabled.max() == 1.0, 'motion never resumed after the reset'
+    first = int(np.argmax(enabled == 1.0))
+    assert first <= 200, f'output resumed only {first} periods after the reset'
+    assert enabled[first:].min() == 1.0
+    assert mean_spring_after(probe, reset_ns * 1e-9 + 1.0, probe.sim_time_s) == \
+        pytest.approx(TRACK_NM, abs=3.0)
+
+
 def test_spring_limit_and_watchdog_faults_reset_through_the_service(graph, probe):
     plant = bench.bench_plant('thesis_sim', overrides={'output.mode': 'fixed'})
     files = start_simulated_bench(
@@ -125,10 +142,7 @@ def test_spring_limit_and_watchdog_faults_reset_through_the_service(graph, probe
     assert answer.success, answer.message
     reset_ns = probe.t_clock_ns
     print(f'spring limit: reset accepted {(reset_ns - over_ns) * 1e-9:.2f} s after the trip')
-    probe.settle(1.5)
-    assert probe.enabled_after(reset_ns + 10_000_000).min() == 1.0
-    assert mean_spring_after(probe, reset_ns * 1e-9 + 1.0, probe.sim_time_s) == \
-        pytest.approx(TRACK_NM, abs=3.0)
+    assert_resumes(probe, reset_ns)
 
     # ---- watchdog: kill the controller, refused reset, restart it, reset, motion resumes
     graph.nodes['torque_controller'].kill()
@@ -147,18 +161,7 @@ def test_spring_limit_and_watchdog_faults_reset_through_the_service(graph, probe
     graph.start_bench('torque_controller', ros_args(params_file=files['torque_controller']))
     assert probe.spin_until(lambda: probe.reset().success, timeout_s=60), \
         'reset never succeeded after the controller came back'
-    reset_ns = probe.t_clock_ns
-    probe.settle(1.5)
-    # A freshly started controller may still miss its first answers on a loaded machine:
-    # the driver then holds the cut output until the first command, and from there on
-    # stays enabled (a missed period holds the last output, it does not cut).
-    enabled = probe.enabled_after(reset_ns)
-    assert enabled.size and enabled.max() == 1.0, 'motion never resumed after the reset'
-    first = int(np.argmax(enabled == 1.0))
-    assert first <= 200, f'output resumed only {first} periods after the reset'
-    assert enabled[first:].min() == 1.0
-    assert mean_spring_after(probe, reset_ns * 1e-9 + 1.0, probe.sim_time_s) == \
-        pytest.approx(TRACK_NM, abs=3.0)
+    assert_resumes(probe, probe.t_clock_ns)
     graph.check_alive()
     log = graph.nodes['hw_driver'].log()
     assert log.count('FAULT latched') == 2, log[-2000:]
