@@ -140,8 +140,11 @@ def test_stale_sensors_and_sensor_out_of_range_faults_reset_through_the_service(
     broken_ns = probe.t_clock_ns
     fault = probe.wait_fault('out of range')
     assert f'sensor pressure_a_v out of range: {BROKEN_WIRE_V:.3f} V' in fault, fault
-    t, pa = series(probe.pressure_a)
     broken_pa = BROKEN_WIRE_V / datasheet.PRESSURE_SENSITIVITY_V_PER_PA  # 72 bar
+    # the diagnostics can overtake the pressure samples still queued in this process
+    assert probe.spin_until(lambda: any(np.isclose(v, broken_pa) for _, v in
+                                        probe.pressure_a), 30), 'no broken-wire sample'
+    t, pa = series(probe.pressure_a)
     bad = np.isclose(pa, broken_pa)
     assert bad.any()
     bad_ns = int(round(t[np.argmax(bad)] * 1e9))
@@ -177,6 +180,10 @@ def step_trips(probe: ResetProbe, words: str, over) -> tuple[int, int]:
     first = probe.reset()  # at once: the line pressure is still high
     fault = probe.wait_fault(words)
     print(f'{words}: {fault}')
+    # the diagnostics can overtake the pressure samples still queued in this process
+    assert probe.spin_until(lambda: any(over(np.array([v for _, v in pairs])).any()
+                                        for pairs in (probe.pressure_a, probe.pressure_b)
+                                        if pairs), 30), 'no pressure sample past the limit'
     stamps = []
     for pairs in (probe.pressure_a, probe.pressure_b):
         t, p = series(pairs)

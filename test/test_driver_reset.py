@@ -124,6 +124,9 @@ def test_spring_limit_and_watchdog_faults_reset_through_the_service(graph, probe
     probe.target_nm = 40.0
     fault = probe.wait_fault('spring torque')
     assert f'{LIMIT_NM:.1f} N·m limit' in fault
+    # the diagnostics can overtake the spring samples still queued in this process
+    assert probe.spin_until(lambda: any(abs(v) > LIMIT_NM for _, v in probe.spring), 30), \
+        'no spring sample past the limit recorded'
     t, spring = series(probe.spring)
     over_ns = int(round(t[np.argmax(np.abs(spring) > LIMIT_NM)] * 1e9))
     cut = [(s, v, e) for s, v, e in probe.raw_cmd if s >= over_ns]
