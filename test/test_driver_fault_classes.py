@@ -42,7 +42,10 @@ from sea_experiments.launch_bench import start_simulated_bench, write_params_fil
 from sea_msgs_py import contract, datasheet
 from sea_msgs_py.node import CONTROL_QOS
 
-SENSOR_TIMEOUT_S = 0.5
+SENSOR_TIMEOUT_S = 1.5
+"""Wall time without a raw sample before the driver calls the sensors stale.  At 0.5 s a
+machine at load 12 (2 cores) once stalled the relayed sample stream that long by itself,
+and the driver rightly latched a third fault."""
 BROKEN_WIRE_V = 12.0
 """What the relayed pressure_a_v channel reads while its wire is 'broken' (beyond the
 driver's 10.5 V analog range)."""
