@@ -142,10 +142,11 @@ def test_an_impostor_with_the_owners_name_is_caught_by_its_conflicting_commands(
             JointState, contract.TOPIC_MOTOR_COMMAND, CONTROL_QOS)
         fault = probe.wait_fault('second source')
         assert 'two different motor commands' in fault, fault
+        sent_at_fault = probe.intruder_sent
         probe.settle(0.3)
         refused = probe.reset()
         assert not refused.success and 'second source' in refused.message, refused.message
-        assert probe.intruder_sent > 100
+        assert probe.intruder_sent > sent_at_fault  # refused while it still answers
         t, spring = series(probe.spring)
         after = t * 1e9 >= probe.impostor_from_ns
         peak = float(np.max(np.abs(spring[after])))
