@@ -152,6 +152,7 @@ def test_stale_sensors_and_sensor_out_of_range_faults_reset_through_the_service(
     assert bad.any()
     bad_ns = int(round(t[np.argmax(bad)] * 1e9))
     assert bad_ns >= broken_ns  # the sample of that tick may not be relayed yet
+    assert probe.spin_until(lambda: any(s >= bad_ns for s, _, _ in probe.raw_cmd), 30)
     cut = [(s, v, e) for s, v, e in probe.raw_cmd if s >= bad_ns]
     assert cut[0][0] == bad_ns and cut[0][1] == 0.0 and cut[0][2] == 0.0, cut[:3]
     probe.settle(0.3)
@@ -193,6 +194,7 @@ def step_trips(probe: ResetProbe, words: str, over) -> tuple[int, int]:
         if over(p).any():
             stamps.append(int(round(t[np.argmax(over(p))] * 1e9)))
     over_ns = min(stamps)
+    assert probe.spin_until(lambda: any(s >= over_ns for s, _, _ in probe.raw_cmd), 30)
     cut = [(s, v, e) for s, v, e in probe.raw_cmd if s >= over_ns]
     assert cut[0][0] == over_ns and cut[0][1] == 0.0 and cut[0][2] == 0.0, cut[:3]
     refusals = 0

@@ -129,6 +129,8 @@ def test_spring_limit_and_watchdog_faults_reset_through_the_service(graph, probe
         'no spring sample past the limit recorded'
     t, spring = series(probe.spring)
     over_ns = int(round(t[np.argmax(np.abs(spring) > LIMIT_NM)] * 1e9))
+    assert probe.spin_until(lambda: any(s >= over_ns for s, _, _ in probe.raw_cmd), 30), \
+        'no answer to the sample past the limit recorded'
     cut = [(s, v, e) for s, v, e in probe.raw_cmd if s >= over_ns]
     assert cut[0][0] == over_ns and cut[0][1] == 0.0 and cut[0][2] == 0.0, cut[:3]
     probe.target_nm = TRACK_NM
