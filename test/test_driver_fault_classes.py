@@ -95,17 +95,25 @@ def reset_when_clear(probe: ResetProbe, words: str, tries: int = 100):
     raise AssertionError(f'reset never succeeded: {answer.message}')
 
 
-def test_stale_sensors_and_sensor_out_of_range_faults_reset_through_the_service(
-        graph, probe):
+def start_relayed_bench(graph, driver: dict) -> None:
+    """The lockstep bench whose raw samples reach the driver through the probe's relay.
+
+    The bench then cannot run ahead of this process: what the probe records (and the
+    moment it calls a reset) stays within a few samples of what the driver sees.
+    """
     plant = bench.bench_plant('thesis_sim', overrides={'output.mode': 'fixed'})
-    parameters = bench.node_parameters(plant, controller=CONTROLLER,
-                                       driver={'sensor_timeout_s': SENSOR_TIMEOUT_S})
+    parameters = bench.node_parameters(plant, controller=CONTROLLER, driver=driver)
     for name, values in parameters.items():
         args = ros_args(params_file=write_params_file(graph.log_dir / f'{name}.yaml', name,
                                                       values))
         if name == 'plant_sim':  # its raw samples reach the driver through the probe
             args += ['-r', f'{contract.TOPIC_RAW_SENSORS}:={PLANT_RAW_TOPIC}']
         graph.start_bench(name, args)
+
+
+def test_stale_sensors_and_sensor_out_of_range_faults_reset_through_the_service(
+        graph, probe):
+    start_relayed_bench(graph, driver={'sensor_timeout_s': SENSOR_TIMEOUT_S})
     # the controller may meet the reference's first publications before discovery:
     # judge the tracking well after the reference's start
     start_s = probe.settle_tracking(2.0)
@@ -224,9 +232,13 @@ PRESSURE_LIMIT_PA = 14e5
 above the limit long enough after the cut for a reset to be refused."""
 
 
-def _tracking_bench(graph, probe, driver=None) -> dict:
-    plant = bench.bench_plant('thesis_sim', overrides={'output.mode': 'fixed'})
-    files = start_simulated_bench(graph, plant, controller=CONTROLLER, driver=driver)
+def _tracking_bench(graph, probe, driver=None, relayed: bool = False) -> dict:
+    files = {}
+    if relayed:
+        start_relayed_bench(graph, driver or {})
+    else:
+        plant = bench.bench_plant('thesis_sim', overrides={'output.mode': 'fixed'})
+        files = start_simulated_bench(graph, plant, controller=CONTROLLER, driver=driver)
     # the controller may meet the reference's first publications before discovery:
     # judge the tracking well after the reference's start
     start_s = probe.settle_tracking(2.0)
@@ -237,7 +249,12 @@ def _tracking_bench(graph, probe, driver=None) -> dict:
 
 
 def test_pressure_limit_fault_resets_through_the_service(graph, probe):
-    _tracking_bench(graph, probe, driver={'pressure_limit_pa': PRESSURE_LIMIT_PA})
+    # relayed: after the cut the line pressure stays above the limit for about 0.27 s of
+    # bench time (offline), and an unrelayed lockstep bench, answered at once while
+    # FAULTED, ran further ahead of this process than that under load: the first reset
+    # then came too late to be refused
+    _tracking_bench(graph, probe, driver={'pressure_limit_pa': PRESSURE_LIMIT_PA},
+                    relayed=True)
     over_ns, refusals = step_trips(probe, 'line pressure', lambda p: p > PRESSURE_LIMIT_PA)
     print(f'pressure limit: {refusals} resets refused')
     assert refusals >= 1
