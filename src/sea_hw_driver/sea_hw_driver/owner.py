@@ -26,9 +26,10 @@ graph
     is a second writer at once.  An endpoint the graph cannot name
     (:data:`UNKNOWN_NODE`) is *tolerated while the owner is on the graph*: Fast DDS
     keeps a killed process's endpoint for its participant's lease (20 s, measured; it
-    may be listed unnamed), and a starting node's endpoint is unnamed until its node
-    information arrives.  Without the owner on the graph, an unnamed endpoint is a
-    second writer once it has stayed unnamed for ``unknown_grace_s``.
+    kept its name in the runs measured, an unnamed one was seen in the system tests),
+    and a starting node's endpoint is unnamed until its node information arrives.
+    Without the owner on the graph, an unnamed endpoint is a second writer once it has
+    stayed unnamed for ``unknown_grace_s``.
 messages
     While the controller owns the interface it answers each sample once (a re-sent
     sample gets the same answer).  Two *different* commands for the same sample stamp
