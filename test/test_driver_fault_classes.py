@@ -20,8 +20,8 @@ this test process publishes the torque reference and calls ``/sea/driver/reset``
   finite reference); a restarted controller commands finite torques, the reset
   succeeds and the spring tracks 10 N·m.
 
-Two graphs; on a loaded 2-core machine the module took 76 to 145 s
-over three runs.
+Three graphs (the sensor faults and the pressure limit relayed through this process);
+on a shared 2-core machine the module took 106 to 118 s over three runs (load 5.5).
 """
 
 from __future__ import annotations
