@@ -20,8 +20,8 @@ this test process publishes the torque reference and calls ``/sea/driver/reset``
   finite reference); a restarted controller commands finite torques, the reset
   succeeds and the spring tracks 10 N·m.
 
-Two graphs; on a loaded 2-core machine the module took 76 to 145 s
-over three runs.
+Three graphs (the sensor faults and the pressure limit relayed through this process);
+on a shared 2-core machine the module took 106 to 118 s over three runs (load 5.5).
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ import pytest
 import rclpy
 from bench_probe import series
 from sensor_msgs.msg import JointState
-from test_driver_reset import TRACK_NM, ResetProbe, mean_spring_after
+from test_driver_reset import TRACK_NM, ResetProbe, assert_resumes, mean_spring_after
 
 from sea_experiments import bench
 from sea_experiments.graph import ros_args
@@ -42,7 +42,10 @@ from sea_experiments.launch_bench import start_simulated_bench, write_params_fil
 from sea_msgs_py import contract, datasheet
 from sea_msgs_py.node import CONTROL_QOS
 
-SENSOR_TIMEOUT_S = 0.5
+SENSOR_TIMEOUT_S = 1.5
+"""Wall time without a raw sample before the driver calls the sensors stale.  At 0.5 s a
+machine at load 12 (2 cores) once stalled the relayed sample stream that long by itself,
+and the driver rightly latched a third fault."""
 BROKEN_WIRE_V = 12.0
 """What the relayed pressure_a_v channel reads while its wire is 'broken' (beyond the
 driver's 10.5 V analog range)."""
@@ -92,29 +95,25 @@ def reset_when_clear(probe: ResetProbe, words: str, tries: int = 100):
     raise AssertionError(f'reset never succeeded: {answer.message}')
 
 
-def assert_resumes(probe: ResetProbe, reset_ns: int) -> None:
-    """After a reset the output is enabled again and the spring tracks ``TRACK_NM``."""
-    probe.settle(1.5)
-    enabled = probe.enabled_after(reset_ns)
-    assert enabled.size and enabled.max() == 1.0, 'motion never resumed after the reset'
-    first = int(np.argmax(enabled == 1.0))
-    assert first <= 200, f'output resumed only {first} periods after the reset'
-    assert enabled[first:].min() == 1.0
-    assert mean_spring_after(probe, reset_ns * 1e-9 + 1.0, probe.sim_time_s) == \
-        pytest.approx(TRACK_NM, abs=3.0)
+def start_relayed_bench(graph, driver: dict) -> None:
+    """The lockstep bench whose raw samples reach the driver through the probe's relay.
 
-
-def test_stale_sensors_and_sensor_out_of_range_faults_reset_through_the_service(
-        graph, probe):
+    The bench then cannot run ahead of this process: what the probe records (and the
+    moment it calls a reset) stays within a few samples of what the driver sees.
+    """
     plant = bench.bench_plant('thesis_sim', overrides={'output.mode': 'fixed'})
-    parameters = bench.node_parameters(plant, controller=CONTROLLER,
-                                       driver={'sensor_timeout_s': SENSOR_TIMEOUT_S})
+    parameters = bench.node_parameters(plant, controller=CONTROLLER, driver=driver)
     for name, values in parameters.items():
         args = ros_args(params_file=write_params_file(graph.log_dir / f'{name}.yaml', name,
                                                       values))
         if name == 'plant_sim':  # its raw samples reach the driver through the probe
             args += ['-r', f'{contract.TOPIC_RAW_SENSORS}:={PLANT_RAW_TOPIC}']
         graph.start_bench(name, args)
+
+
+def test_stale_sensors_and_sensor_out_of_range_faults_reset_through_the_service(
+        graph, probe):
+    start_relayed_bench(graph, driver={'sensor_timeout_s': SENSOR_TIMEOUT_S})
     # the controller may meet the reference's first publications before discovery:
     # judge the tracking well after the reference's start
     start_s = probe.settle_tracking(2.0)
@@ -152,12 +151,16 @@ def test_stale_sensors_and_sensor_out_of_range_faults_reset_through_the_service(
     broken_ns = probe.t_clock_ns
     fault = probe.wait_fault('out of range')
     assert f'sensor pressure_a_v out of range: {BROKEN_WIRE_V:.3f} V' in fault, fault
-    t, pa = series(probe.pressure_a)
     broken_pa = BROKEN_WIRE_V / datasheet.PRESSURE_SENSITIVITY_V_PER_PA  # 72 bar
+    # the diagnostics can overtake the pressure samples still queued in this process
+    assert probe.spin_until(lambda: any(np.isclose(v, broken_pa) for _, v in
+                                        probe.pressure_a), 30), 'no broken-wire sample'
+    t, pa = series(probe.pressure_a)
     bad = np.isclose(pa, broken_pa)
     assert bad.any()
     bad_ns = int(round(t[np.argmax(bad)] * 1e9))
     assert bad_ns >= broken_ns  # the sample of that tick may not be relayed yet
+    assert probe.spin_until(lambda: any(s >= bad_ns for s, _, _ in probe.raw_cmd), 30)
     cut = [(s, v, e) for s, v, e in probe.raw_cmd if s >= bad_ns]
     assert cut[0][0] == bad_ns and cut[0][1] == 0.0 and cut[0][2] == 0.0, cut[:3]
     probe.settle(0.3)
@@ -189,12 +192,17 @@ def step_trips(probe: ResetProbe, words: str, over) -> tuple[int, int]:
     first = probe.reset()  # at once: the line pressure is still high
     fault = probe.wait_fault(words)
     print(f'{words}: {fault}')
+    # the diagnostics can overtake the pressure samples still queued in this process
+    assert probe.spin_until(lambda: any(over(np.array([v for _, v in pairs])).any()
+                                        for pairs in (probe.pressure_a, probe.pressure_b)
+                                        if pairs), 30), 'no pressure sample past the limit'
     stamps = []
     for pairs in (probe.pressure_a, probe.pressure_b):
         t, p = series(pairs)
         if over(p).any():
             stamps.append(int(round(t[np.argmax(over(p))] * 1e9)))
     over_ns = min(stamps)
+    assert probe.spin_until(lambda: any(s >= over_ns for s, _, _ in probe.raw_cmd), 30)
     cut = [(s, v, e) for s, v, e in probe.raw_cmd if s >= over_ns]
     assert cut[0][0] == over_ns and cut[0][1] == 0.0 and cut[0][2] == 0.0, cut[:3]
     refusals = 0
@@ -224,9 +232,13 @@ PRESSURE_LIMIT_PA = 14e5
 above the limit long enough after the cut for a reset to be refused."""
 
 
-def _tracking_bench(graph, probe, driver=None) -> dict:
-    plant = bench.bench_plant('thesis_sim', overrides={'output.mode': 'fixed'})
-    files = start_simulated_bench(graph, plant, controller=CONTROLLER, driver=driver)
+def _tracking_bench(graph, probe, driver=None, relayed: bool = False) -> dict:
+    files = {}
+    if relayed:
+        start_relayed_bench(graph, driver or {})
+    else:
+        plant = bench.bench_plant('thesis_sim', overrides={'output.mode': 'fixed'})
+        files = start_simulated_bench(graph, plant, controller=CONTROLLER, driver=driver)
     # the controller may meet the reference's first publications before discovery:
     # judge the tracking well after the reference's start
     start_s = probe.settle_tracking(2.0)
@@ -237,7 +249,12 @@ def _tracking_bench(graph, probe, driver=None) -> dict:
 
 
 def test_pressure_limit_fault_resets_through_the_service(graph, probe):
-    _tracking_bench(graph, probe, driver={'pressure_limit_pa': PRESSURE_LIMIT_PA})
+    # relayed: after the cut the line pressure stays above the limit for about 0.27 s of
+    # bench time (offline), and an unrelayed lockstep bench, answered at once while
+    # FAULTED, ran further ahead of this process than that under load: the first reset
+    # then came too late to be refused
+    _tracking_bench(graph, probe, driver={'pressure_limit_pa': PRESSURE_LIMIT_PA},
+                    relayed=True)
     over_ns, refusals = step_trips(probe, 'line pressure', lambda p: p > PRESSURE_LIMIT_PA)
     print(f'pressure limit: {refusals} resets refused')
     assert refusals >= 1
