@@ -3,7 +3,9 @@
 plant_sim (thesis_sim, fixed end), hw_driver and torque_controller (PI,
 P = 1.3, I = 0.3) run as separate processes started from their ament-index
 paths; this test process publishes the torque reference.  A 20 N·m step,
-then a 2 Hz sine.  The assertions are what the physics predicts:
+then a 2 Hz sine, timed from the first /clock tick the probe sees (an idle machine's
+bench runs a second or more of sim time before the probe has discovered it).  The
+assertions are what the physics predicts:
 
 * the settled step error is at most the proportional loop's static error
   20 / (1 + kp r) (the integral only shrinks it), plus a sensor-free margin;
@@ -52,7 +54,7 @@ def robinson_gain(plant, kp: float, f_hz: float) -> float:
 @pytest.fixture
 def probe():
     rclpy.init()
-    node = BenchProbe(reference)
+    node = BenchProbe(lambda t: reference(t - node.reference_start_ns * 1e-9))
     yield node
     node.destroy_node()
     rclpy.shutdown()
@@ -63,11 +65,15 @@ def test_step_and_sine_through_the_graph_then_watchdog(graph, probe):
     kp, ki = 1.3, 0.3
     start_simulated_bench(graph, plant, controller={'kp': kp, 'ki_per_s': ki,
                                                     'feedback': 'spring'})
-    assert probe.spin_until(lambda: probe.sim_time_s >= END, timeout_s=150), \
+    assert probe.spin_until(lambda: probe.reference_start_ns >= 0, timeout_s=60), \
+        'the probe never saw the bench clock'
+    start_s = probe.reference_start_ns * 1e-9
+    assert probe.spin_until(lambda: probe.sim_time_s >= start_s + END, timeout_s=150), \
         f'lockstep stalled at {probe.sim_time_s:.3f} s'
     graph.check_alive()
 
     t, spring = series(probe.spring)
+    t = t - start_s
     r = plant.hydraulic_ratio
     # settled step: mean error over the last 0.4 s of the step
     window = (t > SINE_AT - 0.4) & (t < SINE_AT)

@@ -97,7 +97,9 @@ def test_second_writer_is_refused_and_logged_and_the_reset_waits_until_it_is_gon
     probe.intruder = probe.create_publisher(JointState, contract.TOPIC_MOTOR_COMMAND,
                                             CONTROL_QOS)
     fault = probe.wait_fault('second writer')
-    assert '/bench_probe' in fault
+    # named on the graph, or caught first by its conflicting commands: on an idle machine
+    # the bench can pass the intruder's look-ahead stamp before its commands arrive
+    assert '/bench_probe' in fault or 'second source' in fault, fault
     probe.settle(0.3)  # the plant runs on, cut, while the intruder keeps publishing
     assert probe.intruder_sent > 100
     refused = probe.reset()
