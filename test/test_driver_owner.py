@@ -80,8 +80,8 @@ def probe():
     rclpy.shutdown()
 
 
-def test_second_writer_is_refused_and_logged_and_the_reset_waits_until_it_is_gone(
-        graph, probe):
+def _start_tracking(graph, probe) -> None:
+    """The closed loop tracking TRACK_NM, checked before anything is injected."""
     plant = bench.bench_plant('thesis_sim', overrides={'output.mode': 'fixed'})
     start_simulated_bench(
         graph, plant, controller={'kp': 1.3, 'ki_per_s': 0.3, 'feedback': 'spring'},
@@ -92,6 +92,11 @@ def test_second_writer_is_refused_and_logged_and_the_reset_waits_until_it_is_gon
     assert probe.fault() == ''
     assert mean_spring_after(probe, start_s + 1.5, start_s + 2.0) == \
         pytest.approx(TRACK_NM, abs=3.0)
+
+
+def test_second_writer_is_refused_and_logged_and_the_reset_waits_until_it_is_gone(
+        graph, probe):
+    _start_tracking(graph, probe)
 
     intruder_from_ns = probe.t_clock_ns
     probe.intruder = probe.create_publisher(JointState, contract.TOPIC_MOTOR_COMMAND,
@@ -128,14 +133,7 @@ def test_second_writer_is_refused_and_logged_and_the_reset_waits_until_it_is_gon
 
 def test_an_impostor_with_the_owners_name_is_caught_by_its_conflicting_commands(
         graph, probe):
-    plant = bench.bench_plant('thesis_sim', overrides={'output.mode': 'fixed'})
-    start_simulated_bench(
-        graph, plant, controller={'kp': 1.3, 'ki_per_s': 0.3, 'feedback': 'spring'},
-        driver={'answer_timeout_s': 0.05})
-    start_s = probe.settle_tracking(2.0)
-    assert probe.fault() == ''
-    assert mean_spring_after(probe, start_s + 1.5, start_s + 2.0) == \
-        pytest.approx(TRACK_NM, abs=3.0)
+    _start_tracking(graph, probe)
 
     impostor_node = Node('torque_controller')  # the owner's name: the graph check passes
     try:
