@@ -127,6 +127,7 @@ def test_stale_sensors_and_sensor_out_of_range_faults_reset_through_the_service(
     plant_pid = graph.nodes['plant_sim'].process.pid
     os.kill(plant_pid, signal.SIGSTOP)
     try:
+        probe.spin_until(lambda: False, timeout_s=0.3)  # take what the plant sent just before
         paused_ns = probe.t_clock_ns
         fault = probe.wait_fault('stale sensors')
         assert probe.t_clock_ns == paused_ns  # not one sample since the pause
