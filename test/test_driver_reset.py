@@ -45,14 +45,18 @@ class ResetProbe(BenchProbe):
         return future.result()
 
     def settle_tracking(self, sim_s: float = 2.0, timeout_s: float = 150.0) -> float:
-        """Let the reference play ``sim_s`` from its start; returns the start (s).
+        """Let the loop track ``sim_s`` from its response's start; returns the start (s).
 
-        The reference starts at the first /clock this probe sees: on a fast machine
-        the lockstep bench has run on for a while before the probe is discovered.
+        The reference starts at the first /clock this probe sees, but on an idle machine
+        the lockstep bench can run a second or more of sim time before the controller
+        has discovered the probe's reference publisher. The start is therefore the
+        first spring sample that answers the reference (beyond 1 N·m).
         """
         assert self.spin_until(lambda: self.reference_start_ns >= 0, timeout_s), \
             'no /clock from the bench'
-        start_s = self.reference_start_ns * 1e-9
+        assert self.spin_until(lambda: any(abs(v) > 1.0 for _, v in self.spring),
+                               timeout_s), 'the spring never answered the reference'
+        start_s = min(s for s, v in self.spring if abs(v) > 1.0) * 1e-9
         assert self.spin_until(lambda: self.sim_time_s >= start_s + sim_s, timeout_s), \
             f'lockstep stalled at {self.sim_time_s:.3f} s'
         return start_s
