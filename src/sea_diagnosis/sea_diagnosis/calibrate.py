@@ -62,6 +62,7 @@ from .compare import (
 )
 from .data import BenchRun, model_for
 from .errors import DiagnosisError
+from .fitting import ParamEstimate
 from .runner import simulate
 
 __all__ = ['CalEstimate', 'CalParam', 'CalibratedProfile', 'calibrate', 'default_parameters']
@@ -174,19 +175,15 @@ def overrides_for(base: PlantParams, params: Sequence[CalParam], values: Sequenc
 
 
 @dataclass(frozen=True)
-class CalEstimate:
-    """A calibrated value with its one-sigma interval (None: not determined by the runs)."""
+class CalEstimate(ParamEstimate):
+    """A calibrated value: a :class:`ParamEstimate` with the bounds it was fitted within.
 
-    name: str
-    unit: str
-    value: float
-    low: float | None
-    high: float | None
-    at_bound: bool
-    lower: float
-    upper: float
-    absent: bool = False
-    """On a lower bound of 0, the effect's physical "off": not present, not clipped."""
+    ``absent``: on a lower bound of 0, the effect's physical "off": not present, not
+    clipped.
+    """
+
+    lower: float = -math.inf
+    upper: float = math.inf
 
     def text(self) -> str:
         unit = '' if self.unit in ('-', '') else f' {self.unit}'
@@ -202,11 +199,7 @@ class CalEstimate:
         return s
 
     def to_dict(self) -> dict:
-        sigma = (0.5 * (self.high - self.low) if self.low is not None and self.high is not None
-                 else None)
-        return {'name': self.name, 'unit': self.unit, 'value': self.value, 'low': self.low,
-                'high': self.high, 'sigma': sigma, 'at_bound': self.at_bound,
-                'absent': self.absent, 'bounds': [self.lower, self.upper]}
+        return {**super().to_dict(), 'bounds': [self.lower, self.upper]}
 
 
 @dataclass
@@ -538,7 +531,7 @@ def _estimates(ctx: _Ctx, u: np.ndarray, a_full: np.ndarray,
         else:
             lo, hi = _from_unit_open(d, u[j] - s), _from_unit_open(d, u[j] + s)
         out.append(CalEstimate(d.name, d.unit, float(val), lo, hi, bool(at_bound),
-                               d.lower, d.upper, bool(absent)))
+                               absent=bool(absent), lower=d.lower, upper=d.upper))
     return out
 
 
