@@ -38,6 +38,8 @@ class BenchProbe(Node):
         self.current: list[tuple[int, float]] = []
         self.refs: list[tuple[int, float]] = []
         self.driver_status: list[tuple[int, str, str]] = []
+        # (monotonic ns, message, references received) of the controller's diagnostics
+        self.controller_status: list[tuple[int, str, str]] = []
         # the nodes' executor: the probe takes every contract message and must keep up
         # with the bench, or its references (ahead by ``lookahead``) run out
         self._executor = make_executor()
@@ -94,9 +96,13 @@ class BenchProbe(Node):
 
     def _on_diag(self, m: DiagnosticArray) -> None:
         for s in m.status:
+            values = {kv.key: kv.value for kv in s.values}
             if s.name == 'sea/hw_driver':
-                fault = {kv.key: kv.value for kv in s.values}.get('fault', '')
-                self.driver_status.append((time.monotonic_ns(), s.message, fault))
+                self.driver_status.append((time.monotonic_ns(), s.message,
+                                           values.get('fault', '')))
+            elif s.name == 'sea/torque_controller':
+                self.controller_status.append((time.monotonic_ns(), s.message,
+                                               values.get('references_received', '')))
 
     def destroy_node(self) -> None:
         self._executor.shutdown()

@@ -44,19 +44,33 @@ class ResetProbe(BenchProbe):
         assert self.spin_until(future.done, timeout_s)
         return future.result()
 
-    def settle_tracking(self, sim_s: float = 2.0, timeout_s: float = 150.0) -> float:
-        """Let the loop track ``sim_s`` from its response's start; returns the start (s).
+    def first_answer_s(self, after_ns: int, timeout_s: float = 60.0) -> float:
+        """Stamp (s) of the first spring sample after ``after_ns`` beyond 1 N·m.
 
-        The reference starts at the first /clock this probe sees, but on an idle machine
-        the lockstep bench can run a second or more of sim time before the controller
-        has discovered the probe's reference publisher. The start is therefore the
-        first spring sample that answers the reference (beyond 1 N·m).
+        The reference reaches a controller only once it has discovered the reference's
+        publisher: on an idle machine the lockstep bench can run a second or more of sim
+        time before that, at the start and after a controller restart.
         """
+        seen = 0
+
+        def answered() -> bool:
+            nonlocal seen
+            for s, v in self.spring[seen:]:
+                if s > after_ns and abs(v) > 1.0:
+                    return True
+            seen = len(self.spring)
+            return False
+
+        assert self.spin_until(answered, timeout_s), \
+            f'the spring never answered the reference; the controller said ' \
+            f'{self.controller_status[-2:]} (message, references received)'
+        return min(s for s, v in self.spring if s > after_ns and abs(v) > 1.0) * 1e-9
+
+    def settle_tracking(self, sim_s: float = 2.0, timeout_s: float = 150.0) -> float:
+        """Let the loop track ``sim_s`` from its response's start; returns the start (s)."""
         assert self.spin_until(lambda: self.reference_start_ns >= 0, timeout_s), \
             'no /clock from the bench'
-        assert self.spin_until(lambda: any(abs(v) > 1.0 for _, v in self.spring),
-                               timeout_s), 'the spring never answered the reference'
-        start_s = min(s for s, v in self.spring if abs(v) > 1.0) * 1e-9
+        start_s = self.first_answer_s(-1, timeout_s)
         assert self.spin_until(lambda: self.sim_time_s >= start_s + sim_s, timeout_s), \
             f'lockstep stalled at {self.sim_time_s:.3f} s'
         return start_s
@@ -99,16 +113,21 @@ def assert_resumes(probe: ResetProbe, reset_ns: int) -> None:
 
     A freshly started controller may still miss its first answers on a loaded machine:
     the driver then holds the cut output until the first command, and from there on
-    stays enabled (a missed period holds the last output, it does not cut).
+    stays enabled (a missed period holds the last output, it does not cut). Tracking is
+    judged from the spring's first answer after the reset: a restarted controller holds
+    0 N·m until it has discovered the reference's publisher.
     """
-    probe.settle(1.5)
+    answer_s = probe.first_answer_s(reset_ns)
+    probe.settle(max(answer_s + 1.5 - probe.sim_time_s, 0.0))
     enabled = probe.enabled_after(reset_ns)
     assert enabled.size and enabled.max() == 1.0, 'motion never resumed after the reset'
     first = int(np.argmax(enabled == 1.0))
     assert first <= 200, f'output resumed only {first} periods after the reset'
     assert enabled[first:].min() == 1.0
-    assert mean_spring_after(probe, reset_ns * 1e-9 + 1.0, probe.sim_time_s) == \
+    assert mean_spring_after(probe, answer_s + 1.0, answer_s + 1.5) == \
         pytest.approx(TRACK_NM, abs=3.0)
+    print(f'output resumed {first} periods after the reset, the spring answered '
+          f'{answer_s - reset_ns * 1e-9:.3f} s after it')
 
 
 def test_spring_limit_and_watchdog_faults_reset_through_the_service(graph, probe):

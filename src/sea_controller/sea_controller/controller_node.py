@@ -58,6 +58,7 @@ class TorqueControllerNode(Node):
         self._output_angle_rad = 0.0
         self._last_stamp_ns: int | None = None
         self._updates = 0
+        self._references_received = 0
         self._cmd_pub = self.create_publisher(JointState, contract.TOPIC_MOTOR_COMMAND,
                                               CONTROL_QOS)
         self._cmd_msg = messages.make_motor_command(0, 0.0)  # reused: stamp and effort set
@@ -82,6 +83,7 @@ class TorqueControllerNode(Node):
     # ------------------------------------------------------------ callbacks
     def _on_reference(self, msg: WrenchStamped) -> None:
         self._references.push(messages.stamp_ns(msg.header.stamp), messages.read_torque(msg))
+        self._references_received += 1
 
     def _on_joint_states(self, msg: JointState) -> None:
         angle = messages.joint_values(msg, 'position').get(contract.JOINT_OUTPUT)
@@ -156,13 +158,18 @@ class TorqueControllerNode(Node):
         message = 'command saturated' if st.saturated else 'running'
         if self._updates == 0:
             level, message = 'WARN', 'no feedback received yet'
+        elif self._references_received == 0:
+            # e.g. restarted while the reference source has not discovered it yet: the
+            # loop holds 0 N·m until the first reference arrives
+            level, message = 'WARN', 'no reference received yet: holding 0 N·m'
         stamp = self.get_clock().now().nanoseconds
         self._diag_pub.publish(messages.make_diagnostics(
             stamp, 'sea/torque_controller', level, message,
             {'mode': cfg['mode'], 'law': cfg['law'], 'feedback': cfg['feedback'],
              'kp': cfg['kp'], 'ki_per_s': cfg['ki_per_s'], 'kd_s': cfg['kd_s'],
              'reference_nm': st.reference_nm, 'integrator_nm': st.integrator_nm,
-             'command_pump_nm': st.command_pump_nm, 'updates': self._updates}))
+             'command_pump_nm': st.command_pump_nm, 'updates': self._updates,
+             'references_received': self._references_received}))
 
 
 def main(args: list[str] | None = None) -> int:
