@@ -23,7 +23,7 @@ import numpy as np
 from sea_bag.reader import read_bag
 from sea_bag.record_bag import from_bag
 from sea_bag.repair import repair_bag
-from sea_bag.run_metadata import EVENT_PLAN_START, STATUS_ABORTED
+from sea_bag.run_metadata import EVENT_PLAN_START, EVENT_SEGMENT, STATUS_ABORTED
 from sea_experiments import bench
 from sea_experiments.experiments import build_plan
 from sea_experiments.graph import ros_args, wait_for
@@ -94,9 +94,14 @@ def test_killed_recorder_aborts_the_run_and_its_bag_repairs(graph, tmp_path):
     assert report.repaired  # a SIGKILLed writer leaves no metadata.yaml
     bag = read_bag(bag_dir)
     spring = bag.series(contract.TOPIC_SPRING_WRENCH).stamp_ns
-    # the metadata gets plan_start_ns at the close the kill prevented: the event has it
-    t0 = next(int(e['plan_start_ns']) for e in bag.events
-              if e.get('event') == EVENT_PLAN_START)
+    # the metadata gets plan_start_ns at the close the kill prevented: the event has it,
+    # and the first segment's (both sent about 2 s before the kill)
+    starts = [int(e['plan_start_ns']) for e in bag.events
+              if e.get('event') == EVENT_PLAN_START]
+    assert starts, f'no plan_start event in the bag: {[e.get("event") for e in bag.events]}'
+    t0 = starts[0]
+    assert [e['name'] for e in bag.events if e.get('event') == EVENT_SEGMENT][:1] == \
+        ['settle'], bag.events
     period_ns = 1_000_000
     after = spring[spring >= t0]
     # everything from the plan start to the last flush, without a gap

@@ -11,7 +11,8 @@ names from :mod:`sea_bag.run_metadata`)
 
 * at start the recorder creates a uniquely named bag in ``bag_dir`` with the
   run metadata read from ``metadata_file``, prints one JSON line
-  ``{"bag": PATH, "ready": true}`` on stdout once its subscriptions are up;
+  ``{"bag": PATH, "ready": true}`` on stdout once the bench's data flows and it has
+  discovered the sequencer's publishers (:func:`_not_ready`);
 * ``segment`` and ``plan_start`` events from the sequencer are written as bag
   events; ``plan_start`` also puts ``plan_start_ns`` and the controller
   configuration in force at the plan start into the metadata (the metadata
@@ -245,19 +246,60 @@ def main(args: list[str] | None = None) -> int:
         on_exit=lambda node: node.close(STATUS_ABORTED, 'recorder stopped', None))
 
 
+READY_WAIT_S = 10.0
+"""Longest wall time the recorder waits for the bench's data and the sequencer's
+publishers before it reports ready, s."""
+
+
+def _not_ready(node: RecorderNode) -> list[str]:
+    """What the recorder still waits for before it may report ready (empty: ready).
+
+    * data on every streamed topic that only bench nodes publish (a discovered
+      publisher is not yet a matched one), the spring torque at least, and on every
+      latched description that has a publisher (the configuration in force at the plan
+      start: the bag stamps what it receives with the time it arrived);
+    * under a sequencer (``parent_pid``), its publishers known *here*: the sequencer
+      can see our subscriptions matched before we have discovered its writers (DDS
+      discovery is not symmetric: seconds apart, measured), and what it sends
+      meanwhile is lost to a volatile subscription and reaches a transient-local one
+      only once matched: the plan's events and inputs. Its inputs flow only once the
+      plan starts, so they are not waited for.
+    """
+    def nodes(topic: str) -> set[tuple[str, str]]:
+        return {(i.node_namespace, i.node_name)
+                for i in node.get_publishers_info_by_topic(topic)}
+
+    missing = []
+    sequencer = nodes(contract.TOPIC_EXPERIMENT_EVENT)
+    if node.options['parent_pid'] and not sequencer:
+        missing.append('the sequencer\'s events')
+    for topic in (*RECORDED, *LATCHED):
+        if topic == contract.TOPIC_DIAGNOSTICS or topic in node.received:
+            continue
+        publishers = nodes(topic)
+        # a topic the sequencer also publishes (the motor command of an open-loop run)
+        # may be silent until the plan starts
+        if (publishers and not publishers & sequencer) \
+                or topic == contract.TOPIC_SPRING_WRENCH:
+            missing.append(f'data on {topic}')
+    return missing
+
+
 def _record(node: RecorderNode, executor: Executor, stop: list[str]) -> int:
     """Spin the recorder until its run ends or a signal stops it (closing the bag)."""
     import rclpy
 
-    # ready once data flows on every streamed topic that has a publisher (a
-    # discovered publisher is not yet a matched one); at most 5 s
-    end = time.monotonic() + 5.0
-    while time.monotonic() < end and not stop:
+    # ready once data flows and the sequencer's publishers are matched here: at most
+    # READY_WAIT_S (then it says what is missing)
+    end = time.monotonic() + READY_WAIT_S
+    missing = _not_ready(node)
+    while missing and time.monotonic() < end and not stop:
         executor.spin_once(timeout_sec=0.02)
-        live = {t for t in RECORDED if t != contract.TOPIC_DIAGNOSTICS
-                and node.count_publishers(t) > 0}
-        if contract.TOPIC_SPRING_WRENCH in live and live <= node.received:
-            break
+        missing = _not_ready(node)
+    if missing and not stop:
+        node.get_logger().warn(f'recording without {"; ".join(missing)} after '
+                               f'{READY_WAIT_S:g} s: what they send before they are '
+                               'matched is not in the bag')
     print(json.dumps({'bag': str(node.recorder.path), 'ready': True}), flush=True)
     node.ready = True
     while rclpy.ok() and not node.done:
