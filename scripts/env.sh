@@ -15,6 +15,9 @@
 #                       (`source /opt/ros/jazzy/setup.bash`): the venv is created with
 #                       --system-site-packages and the ROS wheels are not installed
 #   SEA_SKIP_BUILD      1: never build;  SEA_FORCE_BUILD  1: build even if up to date
+# It also sets, unless already set: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST,
+# RMW_IMPLEMENTATION=rmw_fastrtps_cpp and FASTRTPS_DEFAULT_PROFILES_FILE (the bench's
+# Fast DDS profile, config/fastdds_profile.xml).
 
 if [ -z "${BASH_VERSION:-}" ]; then
   echo "scripts/env.sh needs bash" >&2
@@ -100,6 +103,9 @@ _sea_env_main() {
   # DDS isolation defaults: never talk to other machines' graphs by accident.
   export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
   export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
+  # The bench's Fast DDS defaults (config/fastdds_profile.xml: reliable writers repair
+  # a lost sample within 50 ms, not 3 s); a profile of the user's own wins.
+  export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$root/config/fastdds_profile.xml}"
   # Numba's compiled-kernel cache lives in the build tree, shared by all runs.
   export NUMBA_CACHE_DIR="${NUMBA_CACHE_DIR:-$root/build/.numba_cache}"
 

@@ -149,3 +149,28 @@ def test_this_checkouts_env_sh_keeps_the_shell(tmp_path):
     options = {line.split()[0]: line.split()[1] for line in result.stdout.splitlines()
                if line.split() and line.split()[0] in ('errexit', 'nounset', 'pipefail')}
     assert options == {'errexit': 'off', 'nounset': 'on', 'pipefail': 'off'}
+
+
+_PARTICIPANT = ('import rclpy; from std_msgs.msg import String; rclpy.init(); '
+                'n = rclpy.create_node("profile_check"); n.create_publisher(String, "/x", 1); '
+                'n.destroy_node(); rclpy.shutdown()')
+
+
+def test_it_selects_the_bench_dds_profile_which_fast_dds_accepts(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k != 'FASTRTPS_DEFAULT_PROFILES_FILE'}
+    env['SEA_SKIP_BUILD'] = '1'
+    result = _bash(f'source {ENV_SH}; echo "profile $FASTRTPS_DEFAULT_PROFILES_FILE"',
+                   tmp_path, env)
+    profile = ROOT / 'config' / 'fastdds_profile.xml'
+    assert f'profile {profile}' in result.stdout, result.stderr
+    # Fast DDS reads the file when the first participant is created, and reports a
+    # profile it cannot parse (shown with a broken copy) in its log
+    broken = tmp_path / 'broken.xml'
+    broken.write_text(profile.read_text().replace('heartbeatPeriod', 'heartbeatPeriodX'))
+    for path, errors in ((profile, False), (broken, True)):
+        run = subprocess.run([sys.executable, '-c', _PARTICIPANT], capture_output=True,
+                             text=True, timeout=60,
+                             env=dict(os.environ, FASTRTPS_DEFAULT_PROFILES_FILE=str(path),
+                                      ROS_DOMAIN_ID=os.environ.get('ROS_DOMAIN_ID', '0')))
+        assert run.returncode == 0, run.stderr
+        assert ('XMLPARSER' in run.stdout + run.stderr) is errors, run.stdout + run.stderr
