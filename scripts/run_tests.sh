@@ -16,9 +16,9 @@ colcon test --parallel-workers 2 --event-handlers console_direct- console_cohesi
   --pytest-args -p no:cacheprovider || rc=$?
 mkdir -p build/_system_tests
 # The system tests run real processes whose timing depends on DDS discovery and the
-# machine's load. One intermittent failure is still open (docs/reliability.md): a failure
-# is run again once (pytest-rerunfailures, a colcon-core dependency) and reported as a
-# rerun in the summary; a test that fails twice fails the run.
+# machine's load (docs/reliability.md, "DDS timing"): a failure is run again once
+# (pytest-rerunfailures, a colcon-core dependency) and reported as a rerun in the
+# summary; a test that fails twice fails the run.
 python -m pytest test -p no:cacheprovider --junitxml=build/_system_tests/pytest.xml -q \
   --reruns 1 --reruns-delay 2 \
   || rc=$?
