@@ -7,6 +7,8 @@ are written by the recorder itself.
 
 from __future__ import annotations
 
+import zlib
+
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from rosgraph_msgs.msg import Clock
@@ -36,3 +38,8 @@ RECORDED = {
 LATCHED = (contract.TOPIC_PLANT_DESCRIPTION, contract.TOPIC_DRIVER_DESCRIPTION,
            contract.TOPIC_CONTROLLER_DESCRIPTION)
 """Latched JSON descriptions of the configuration in force."""
+
+
+def text_crc(text: str) -> int:
+    """CRC-32 of a description's text: how recorder and sequencer compare what they hold."""
+    return zlib.crc32(text.encode('utf-8'))

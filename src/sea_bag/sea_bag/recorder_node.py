@@ -20,8 +20,10 @@ names from :mod:`sea_bag.run_metadata`)
 * every ``heartbeat_s`` of wall time (steady clock, also under sim time) the bag is
   flushed (at most that much data is at risk if the recorder is killed:
   :func:`sea_bag.repair.repair_bag` recovers the rest) and one heartbeat line
-  ``{"heartbeat": true, "written": N, "flushed_ns": T}`` goes to stdout: the sequencer
-  aborts the run when the heartbeats stop;
+  ``{"heartbeat": true, "written": N, "flushed_ns": T, "latched_crc": {TOPIC: CRC}}``
+  goes to stdout: the sequencer aborts the run when the heartbeats stop, and starts the
+  plan only once the bag holds the descriptions it acts on (``latched_crc``: CRC-32 of
+  the newest text received per description topic, :func:`text_crc`);
 * ``run_end`` (``status``, ``reason``) closes the bag with that status once the
   data up to the end stamp has arrived, then the process exits (``late_inputs`` and
   ``duration_s`` go into the metadata).  Nothing stamped after the end is written.
@@ -48,7 +50,8 @@ from rclpy.qos import QoSProfile
 from std_msgs.msg import String
 
 from sea_bag import STORAGES, BagRecorder
-from sea_bag.recorded_topics import LATCHED, RECORDED
+from sea_bag.cdr_decode import decode_string
+from sea_bag.recorded_topics import LATCHED, RECORDED, text_crc
 from sea_bag.run_metadata import (
     EVENT_PLAN_START,
     EVENT_RUN_END,
@@ -77,6 +80,9 @@ NODE_SCHEMA = ParamSchema([
               '(its publisher is gone), s', lower=0.0),
     ParamSpec('heartbeat_s', 0.1, 'flush the bag and send a heartbeat this often (the data '
               'at risk if the recorder is killed), s', lower=0.01),
+    ParamSpec('expect_topics', '', 'comma-separated topics whose data must have arrived '
+              'before the recorder reports ready (the sequencer names the bench nodes\' '
+              'descriptions it has received)'),
 ])
 
 _STAMP = struct.Struct('<iI')
@@ -115,6 +121,9 @@ class RecorderNode(Node):
         self.last_wall: dict[str, float] = {}  # monotonic time of the last message per topic
         self.written = 0
         self.dropped_after_end = 0
+        # CRC-32 of the newest text per latched topic: the heartbeat tells the sequencer
+        # which configuration the bag holds before it starts the plan
+        self.latched_crc: dict[str, int] = {}
         deep = QoSProfile(depth=contract.QOS_DEPTH_RECORDER)  # reliable, volatile
         for topic, msg_type in RECORDED.items():
             self.create_subscription(msg_type, topic, self._writer(topic), deep, raw=True)
@@ -135,6 +144,7 @@ class RecorderNode(Node):
         recorder = self.recorder
 
         stamped = topic in STAMPED
+        latched = topic in LATCHED
         latest = self.latest_stamp_ns
         last_wall = self.last_wall
 
@@ -153,6 +163,8 @@ class RecorderNode(Node):
                 return
             recorder.write_cdr(topic, now_ns, data)
             self.written += 1
+            if latched:
+                self.latched_crc[topic] = text_crc(decode_string((data,)).texts[0])
         return callback
 
     def _beat(self) -> None:
@@ -162,7 +174,8 @@ class RecorderNode(Node):
             return
         self.recorder.flush()
         beat = {'heartbeat': True, 'written': self.written,
-                'flushed_ns': self.latest_stamp_ns.get(contract.TOPIC_SPRING_WRENCH)}
+                'flushed_ns': self.latest_stamp_ns.get(contract.TOPIC_SPRING_WRENCH),
+                'latched_crc': self.latched_crc}
         try:
             print(json.dumps(beat), flush=True)
         except (BrokenPipeError, OSError):
@@ -247,57 +260,74 @@ def main(args: list[str] | None = None) -> int:
 
 
 READY_WAIT_S = 10.0
-"""Longest wall time the recorder waits for the bench's data and the sequencer's
-publishers before it reports ready, s."""
+"""Longest wall time the recorder waits for the bench and the sequencer before it
+reports ready (then it says what is missing), s."""
+READY_GRACE_S = 1.0
+"""Once the required data is in, how long it still waits for the other discovered
+streams (some are silent until the plan starts: ``/sea/raw/command`` and ``/clock`` of
+a realtime bench whose controller starts silent), s."""
 
 
-def _not_ready(node: RecorderNode) -> list[str]:
-    """What the recorder still waits for before it may report ready (empty: ready).
+def _not_ready(node: RecorderNode) -> tuple[list[str], list[str]]:
+    """What the recorder still waits for: (required, other); both empty: ready.
 
-    * data on every streamed topic that only bench nodes publish (a discovered
-      publisher is not yet a matched one), the spring torque at least, and on every
-      latched description that has a publisher (the configuration in force at the plan
-      start: the bag stamps what it receives with the time it arrived);
+    Required:
+
+    * data on the spring torque, and on every ``expect_topics`` entry: the sequencer
+      names the bench nodes' descriptions it has received, so the recorder has
+      discovered the same nodes (a node discovered late is otherwise not waited for,
+      and its first data is missing from the bag; its latched description, stamped
+      with the time it arrived, would postdate the plan start);
     * under a sequencer (``parent_pid``), its publishers known *here*: the sequencer
       can see our subscriptions matched before we have discovered its writers (DDS
       discovery is not symmetric: seconds apart, measured), and what it sends
       meanwhile is lost to a volatile subscription and reaches a transient-local one
-      only once matched: the plan's events and inputs. Its inputs flow only once the
-      plan starts, so they are not waited for.
+      only once matched: the plan's events and inputs.
+
+    Other: data on every discovered stream that only bench nodes publish (a
+    discovered publisher is not yet a matched one), waited for :data:`READY_GRACE_S`
+    at most. The sequencer's own inputs flow only once the plan starts, so topics it
+    publishes are not waited for.
     """
     def nodes(topic: str) -> set[tuple[str, str]]:
         return {(i.node_namespace, i.node_name)
                 for i in node.get_publishers_info_by_topic(topic)}
 
-    missing = []
+    expected = {contract.TOPIC_SPRING_WRENCH,
+                *filter(None, node.options['expect_topics'].split(','))}
+    required = [f'data on {t}' for t in sorted(expected) if t not in node.received]
     sequencer = nodes(contract.TOPIC_EXPERIMENT_EVENT)
     if node.options['parent_pid'] and not sequencer:
-        missing.append('the sequencer\'s events')
+        required.append('the sequencer\'s events')
+    other = []
     for topic in (*RECORDED, *LATCHED):
-        if topic == contract.TOPIC_DIAGNOSTICS or topic in node.received:
+        if topic in expected or topic in node.received or topic == contract.TOPIC_DIAGNOSTICS:
             continue
         publishers = nodes(topic)
-        # a topic the sequencer also publishes (the motor command of an open-loop run)
-        # may be silent until the plan starts
-        if (publishers and not publishers & sequencer) \
-                or topic == contract.TOPIC_SPRING_WRENCH:
-            missing.append(f'data on {topic}')
-    return missing
+        if publishers and not publishers & sequencer:
+            other.append(f'data on {topic}')
+    return required, other
 
 
 def _record(node: RecorderNode, executor: Executor, stop: list[str]) -> int:
     """Spin the recorder until its run ends or a signal stops it (closing the bag)."""
     import rclpy
 
-    # ready once data flows and the sequencer's publishers are matched here: at most
-    # READY_WAIT_S (then it says what is missing)
-    end = time.monotonic() + READY_WAIT_S
-    missing = _not_ready(node)
-    while missing and time.monotonic() < end and not stop:
+    # ready once the required data is in (and the other streams, or READY_GRACE_S
+    # after it), at most READY_WAIT_S
+    started = time.monotonic()
+    required, other = _not_ready(node)
+    required_in = None if required else started
+    while (required or other) and not stop:
+        now = time.monotonic()
+        if now - started > READY_WAIT_S or (required_in and now - required_in > READY_GRACE_S):
+            break
         executor.spin_once(timeout_sec=0.02)
-        missing = _not_ready(node)
-    if missing and not stop:
-        node.get_logger().warn(f'recording without {"; ".join(missing)} after '
+        required, other = _not_ready(node)
+        if required_in is None and not required:
+            required_in = time.monotonic()
+    if required and not stop:
+        node.get_logger().warn(f'recording without {"; ".join(required)} after '
                                f'{READY_WAIT_S:g} s: what they send before they are '
                                'matched is not in the bag')
     print(json.dumps({'bag': str(node.recorder.path), 'ready': True}), flush=True)

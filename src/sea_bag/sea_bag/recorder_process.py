@@ -29,7 +29,7 @@ import subprocess
 import tempfile
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -52,12 +52,15 @@ class RecorderProcess:
     """
 
     def __init__(self, executable: str | Path, *, bag_dir: str | Path, experiment: str,
-                 storage: str = 'mcap', use_sim_time: bool = False) -> None:
+                 storage: str = 'mcap', use_sim_time: bool = False,
+                 expect_topics: Sequence[str] = ()) -> None:
         self.executable = Path(executable)
         self.bag_dir = Path(bag_dir).resolve()
         self.experiment = experiment
         self.storage = storage
         self.use_sim_time = use_sim_time
+        self.expect_topics = tuple(expect_topics)
+        """Topics whose data the recorder must have received before it reports ready."""
         self.process: subprocess.Popen | None = None
         self.bag_path: str | None = None
         self._metadata_path: Path | None = None
@@ -67,6 +70,9 @@ class RecorderProcess:
         """Messages written into the bag, as of the last heartbeat."""
         self.flushed_ns: int | None = None
         """Newest header stamp the recorder had made durable, as of the last heartbeat."""
+        self.latched_crc: dict[str, int] = {}
+        """CRC-32 of the newest description text per latched topic in the bag, as of the
+        last heartbeat (:func:`sea_bag.recorded_topics.text_crc`)."""
 
     def start(self, metadata: Mapping[str, Any]) -> str:
         """Start the recorder with ``metadata`` and wait until its bag is open.
@@ -94,6 +100,8 @@ class RecorderProcess:
                 '-p', f'metadata_file:={meta_path}',
                 '-p', f'parent_pid:={os.getpid()}',
                 '-p', f'use_sim_time:={str(self.use_sim_time).lower()}']
+        if self.expect_topics:
+            args += ['-p', f'expect_topics:={",".join(self.expect_topics)}']
         self.process = subprocess.Popen(args, stdout=subprocess.PIPE, text=True,
                                         start_new_session=True)
         line = self.process.stdout.readline()  # blocks until the bag is open and ready
@@ -119,6 +127,9 @@ class RecorderProcess:
             if isinstance(beat, dict) and beat.get('heartbeat'):
                 self.written = int(beat.get('written', 0))
                 self.flushed_ns = beat.get('flushed_ns')
+                crc = beat.get('latched_crc')
+                if isinstance(crc, dict):
+                    self.latched_crc = {str(k): int(v) for k, v in crc.items()}
                 self.heartbeat_s = time.monotonic()
 
     def alive(self) -> bool:

@@ -105,12 +105,17 @@ class RecorderHealth:
         Wall time of its last heartbeat line (None before the first).
     written
         Messages written into the bag, as of that heartbeat.
+    descriptions_recorded
+        The bag holds the newest description the sequencer has of every bench node
+        (the recorder's heartbeat names what it received; the plan's configuration must
+        be in the bag before the plan starts).
     """
 
     alive: bool
     exit_status: int | None = None
     heartbeat_s: float | None = None
     written: int = 0
+    descriptions_recorded: bool = True
 
 
 @dataclass(frozen=True)
@@ -292,7 +297,14 @@ class Sequencer:
                             f' (fault: {self.driver_fault or "?"})', step)
             elif view.answers is not None and self._controller_configured() and reset_ok \
                     and not self.driver_fault:
-                self.phase = Phase.RUNNING
+                recorded = view.recorder is None or view.recorder.descriptions_recorded
+                if recorded or elapsed > self.timeouts.configure_s:
+                    if not recorded:
+                        step.warnings.append(
+                            'the recorder has not received the controller\'s new description '
+                            f'within {self.timeouts.configure_s:g} s; starting anyway (the '
+                            'metadata holds it)')
+                    self.phase = Phase.RUNNING
             elif elapsed > self.timeouts.configure_s:
                 if view.answers is None or (self.reset_fault and view.reset is None):
                     what = 'did not answer'

@@ -41,7 +41,7 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from sea_bag.errors import BagError
-from sea_bag.recorded_topics import LATCHED
+from sea_bag.recorded_topics import LATCHED, text_crc
 from sea_bag.recorder_process import RecorderProcess
 from sea_bag.run_metadata import EVENT_PROGRESS, EVENT_RUN_END, STATUS_COMPLETED
 from sea_bag.writer import STORAGES
@@ -132,6 +132,8 @@ class SequencerNode(Node):
         self._ext_pub = pub(WrenchStamped, contract.TOPIC_EXTERNAL_TORQUE, CONTROL_QOS)
         self._grf_pub = pub(WrenchStamped, contract.TOPIC_GROUND_REACTION, CONTROL_QOS)
         self._event_pub = pub(String, contract.TOPIC_EXPERIMENT_EVENT, EVENTS_QOS)
+        # CRC of the newest description per topic received (the bench's nodes)
+        self._described: dict[str, int] = {}
         for topic in LATCHED:
             self.create_subscription(String, topic, self._description_cb(topic), EVENTS_QOS)
         self.create_subscription(JointState, contract.TOPIC_JOINT_STATES, self._on_joints,
@@ -155,6 +157,7 @@ class SequencerNode(Node):
     # ----------------------------------------------------------- observations
     def _description_cb(self, topic: str):
         def callback(msg: String) -> None:
+            self._described[topic] = text_crc(msg.data)
             try:
                 self.core.on_description(topic, json.loads(msg.data))
             except json.JSONDecodeError:
@@ -199,8 +202,9 @@ class SequencerNode(Node):
         if rec is None or rec.process is None:
             return None
         alive = rec.alive()
+        recorded = all(rec.latched_crc.get(t) == crc for t, crc in self._described.items())
         return RecorderHealth(alive, None if alive else rec.process.returncode,
-                              rec.heartbeat_s, rec.written)
+                              rec.heartbeat_s, rec.written, recorded)
 
     def _match_counts(self) -> dict[str, int]:
         """Subscriptions matched by the publishers whose messages the bag must hold."""
@@ -233,7 +237,9 @@ class SequencerNode(Node):
                     self.recorder = RecorderProcess(
                         find_executable('sea_bag', 'bag_recorder'), bag_dir=o['bag_dir'],
                         experiment=self.core.plan.name, storage=o['storage'],
-                        use_sim_time=self.core.lockstep)
+                        use_sim_time=self.core.lockstep,
+                        # the recorder must have discovered the nodes we have
+                        expect_topics=sorted(self._described))
                     log.info(f'recording into {self.recorder.start(self.core.metadata())}')
                 except (BagError, ExecutableNotFoundError) as exc:
                     self._apply(self.core.recorder_failed(str(exc)))

@@ -83,6 +83,25 @@ def test_no_reset_needed_no_reset_waited_for():
     assert seq.phase is Phase.RUNNING
 
 
+def test_the_plan_waits_until_the_bag_holds_the_controllers_new_settings():
+    # the recorder logs a description when it arrives: had the plan started first, the
+    # bag would show the old settings in force at the plan start
+    seq = _configuring(record=True)
+    behind = RecorderHealth(True, None, 0.3, 10, descriptions_recorded=False)
+    step = seq.supervise(0.3, BenchView(True, True, answers=(), recorder=behind))
+    assert seq.phase is Phase.CONFIGURING and not step.warnings
+    seq.supervise(0.4, BenchView(True, True, answers=(),
+                                 recorder=RecorderHealth(True, None, 0.4, 12)))
+    assert seq.phase is Phase.RUNNING
+    # a recorder that never confirms delays the start by configure_s at most, and says so
+    seq = _configuring(record=True)
+    seq.supervise(0.3, BenchView(True, True, answers=(), recorder=behind))
+    step = seq.supervise(5.3, BenchView(True, True, answers=(), recorder=RecorderHealth(
+        True, None, 5.3, 10, descriptions_recorded=False)))
+    assert seq.phase is Phase.RUNNING
+    assert any('has not received the controller' in w for w in step.warnings)
+
+
 def _running(record: bool = True) -> Sequencer:
     seq = _configuring(record=record)
     seq.supervise(0.3, BenchView(True, True, answers=(),
