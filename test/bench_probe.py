@@ -34,7 +34,6 @@ class BenchProbe(Node):
         self.pressure_a: list[tuple[int, float]] = []
         self.pressure_b: list[tuple[int, float]] = []
         self.raw_cmd: list[tuple[int, float, float]] = []
-        self.motor_effort: list[tuple[int, float]] = []
         self.current: list[tuple[int, float]] = []
         self.refs: list[tuple[int, float]] = []
         self.driver_status: list[tuple[int, str, str]] = []

@@ -18,12 +18,14 @@ import numpy as np
 import pytest
 import rclpy
 from bench_probe import BenchProbe, series
+from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from sea_experiments import bench
 from sea_experiments.graph import ros_args
 from sea_experiments.launch_bench import start_simulated_bench
-from sea_msgs_py import contract
+from sea_msgs_py import contract, messages
+from sea_msgs_py.node import CONTROL_QOS
 
 LIMIT_NM = 25.0
 WATCHDOG_PERIODS = 20
@@ -37,6 +39,10 @@ class ResetProbe(BenchProbe):
         self.target_nm = TRACK_NM
         super().__init__(lambda t: self.target_nm)
         self.reset_client = self.create_client(Trigger, contract.SERVICE_DRIVER_RESET)
+        self.commands: list[int] = []  # stamps of the controller's motor commands
+        self.create_subscription(
+            JointState, contract.TOPIC_MOTOR_COMMAND,
+            lambda m: self.commands.append(messages.stamp_ns(m.header.stamp)), CONTROL_QOS)
 
     def reset(self, timeout_s: float = 10.0) -> Trigger.Response:
         assert self.reset_client.wait_for_service(timeout_sec=timeout_s)
@@ -174,18 +180,19 @@ def test_spring_limit_and_watchdog_faults_reset_through_the_service(graph, probe
 
     # ---- watchdog: kill the controller, refused reset, restart it, reset, motion resumes
     graph.nodes['torque_controller'].kill()
-    killed_ns = probe.t_clock_ns
     fault = probe.wait_fault('watchdog')
     refused = probe.reset()
     assert not refused.success and 'no valid motor command' in refused.message
     probe.settle(0.5)  # the plant runs on (answered at once, cut): still refused
     assert not probe.reset().success
-    last_enabled = max(s for s, _, e in probe.raw_cmd if e == 1.0)
-    periods = round((last_enabled - killed_ns) / 1e6)
-    # counted from the probe's view of the clock at the kill, which lags the bench by a
-    # few periods on a fast machine (the last commands were sent ahead of the kill)
-    assert 1 <= periods <= WATCHDOG_PERIODS + 10, periods
-    print(f'watchdog: output cut {periods} periods after the controller was killed')
+    # counted on the bench's own stamps, from the dead controller's last command to the
+    # first cut answer: the driver holds the output for ``watchdog_periods`` missing
+    # answers and cuts the next sample (sooner if a last command came too late)
+    last_command_ns = max(probe.commands)
+    first_cut_ns = min(s for s, _, e in probe.raw_cmd if s > last_command_ns and e == 0.0)
+    periods = round((first_cut_ns - last_command_ns) / 1e6)
+    assert 1 <= periods <= WATCHDOG_PERIODS + 1, periods
+    print(f'watchdog: output cut {periods} periods after the last command')
     graph.start_bench('torque_controller', ros_args(params_file=files['torque_controller']))
     assert probe.spin_until(lambda: probe.reset().success, timeout_s=60), \
         'reset never succeeded after the controller came back'
