@@ -28,6 +28,12 @@ run, after a scan of the set-point delay in whole control periods:
   a value on a lower bound of 0, the physical "off" of an additive effect (orifice
   leakage 0): reported as ``not present (0)`` (``absent``), a finding, not a clipped fit.
 
+The calibration also measures its **floor** (:mod:`.floor`): the residual the calibrated
+model leaves on healthy runs it was *not* fitted to (``held_out``; ``calibrate
+--held-out``), per run and signal.  It is stored in the profile's ``calibration.floor``
+and is what a later diagnosis judges "no change since calibration" and "explained"
+against.  Without held-out runs the fitted runs give it, flagged in-sample (optimistic).
+
 The result, :class:`CalibratedProfile`, writes a profile YAML (``base`` + the fitted
 overrides + a ``calibration`` section with provenance, estimates and the gap left) that
 :func:`sea_plant_sim.params.load_profile` reads like any other profile, so it is usable
@@ -63,6 +69,7 @@ from .compare import (
 from .data import BenchRun, model_for
 from .errors import DiagnosisError
 from .fitting import ParamEstimate
+from .floor import FLOOR_KEY, Floor, measure_floor
 from .runner import simulate
 
 __all__ = ['CalEstimate', 'CalParam', 'CalibratedProfile', 'calibrate', 'default_parameters']
@@ -219,6 +226,7 @@ class CalibratedProfile:
     n_evaluations: int
     wall_s: float
     provenance: dict[str, Any] = field(default_factory=dict)
+    floor: Floor | None = None
 
     def estimate(self, name: str) -> CalEstimate:
         """The estimate of parameter ``name``."""
@@ -237,6 +245,7 @@ class CalibratedProfile:
             'not_present': [e.name for e in self.estimates if e.absent],
             'gap_model_vs_healthy_bench': {'before': self.gap_before, 'after': self.gap_after},
             'n_evaluations': self.n_evaluations, 'wall_s': self.wall_s,
+            **({FLOOR_KEY: self.floor.to_dict()} if self.floor is not None else {}),
         })
 
     def to_yaml_dict(self) -> dict[str, Any]:
@@ -353,6 +362,7 @@ def calibrate(runs: Sequence[BenchRun], model: str | Path | PlantParams = 'as_bu
               parameters: Sequence[CalParam] | None = None, jobs: int = 2,
               f_c_hz: float | None = None, max_nfev: int = 30, fit_delay: bool = True,
               model_overrides: Mapping[str, Any] | None = None,
+              held_out: Sequence[BenchRun] = (),
               progress: Callable[[str], None] | None = None) -> CalibratedProfile:
     """Fit ``parameters`` (default :func:`default_parameters`) jointly on ``runs``.
 
@@ -374,6 +384,9 @@ def calibrate(runs: Sequence[BenchRun], model: str | Path | PlantParams = 'as_bu
         Scan the set-point delay 0..4 control periods first.
     model_overrides
         Plant overrides on top of ``model``.
+    held_out
+        Healthy runs *not* fitted: the floor (:mod:`.floor`) is measured on them (else on
+        ``runs``, flagged in-sample).
     progress
         Called with progress lines.
     """
@@ -481,13 +494,23 @@ def calibrate(runs: Sequence[BenchRun], model: str | Path | PlantParams = 'as_bu
     provenance = {'date_utc': _dt.datetime.now(_dt.timezone.utc).isoformat(timespec='seconds'),
                   'software': _versions(), 'method': 'joint least squares (trf), '
                   'Gauss-Newton uncertainty; sea_diagnosis.calibrate'}
+    calibrated = base.with_overrides(overrides)
+    judged = list(held_out) or runs
+    floor = measure_floor(judged, calibrated, held_out=bool(held_out),
+                          f_c_hz=analysis_band_hz(runs + list(held_out), f_c_hz),
+                          provenance={'model': f'{model_name} calibrated',
+                                      'date_utc': provenance['date_utc'],
+                                      'how': 'calibrate: the healthy runs '
+                                      + ('held out from the fit' if held_out
+                                         else 'it was fitted to (in-sample)')})
+    say(f'floor: {floor.text()}')
     wall = time.perf_counter() - t0
     say(f'done: worst excess NRMSE '
         f'{max(g["overall_excess_nrmse"] for g in gap_after.values()):.3f} '
         f'({n_eval[0]} model evaluations, {wall:.0f} s)')
-    return CalibratedProfile(model_name, base_values, base.with_overrides(overrides), overrides,
+    return CalibratedProfile(model_name, base_values, calibrated, overrides,
                              estimates, ctx.delay, run_info, gap_before, gap_after, f_c,
-                             n_eval[0], wall, provenance)
+                             n_eval[0], wall, provenance, floor)
 
 
 def _gaps(ctx: _Ctx, sims: Sequence[Mapping[str, np.ndarray]]) -> dict[str, dict]:

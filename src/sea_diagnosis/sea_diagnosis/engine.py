@@ -33,10 +33,33 @@ YAML plus overrides) and returns a :class:`Diagnosis`:
    With ``components_first`` (a model of another design), a first selection over the
    component sizes (pump and vane displacement, spring stiffness) runs before the
    effects are sought on top of it.
-5. **Verdict.**  ``no_significant_gap``; ``explained`` (the held-out gap left is within
-   the tolerance, or below ``1 - explained_fraction`` of where it started);
-   ``partially_explained`` (terms selected, but a significant gap remains: its signal
-   and band are reported); ``unexplained`` (no candidate earns its place).
+5. **Verdict.**  ``no_significant_gap`` (the nominal model reproduces every run within
+   ``gap_tol``: nothing searched).  Against a model with a known *floor*
+   (:mod:`.floor`: the residual the calibrated model leaves on healthy held-out runs,
+   stored by ``calibrate`` in the profile, or given), the verdict judges the *change
+   since the calibration*.  With ``B`` today's held-out gap against the model (mean over
+   the held-out runs of the excess NRMSE of all compared signals), ``A`` the same after
+   the named terms, ``F`` and ``tol`` the floor and its tolerance for the same
+   experiments (:meth:`.floor.Floor.judge`: two standard deviations of the healthy
+   runs' own scatter), the change is ``B - F`` and the share of it removed
+   ``(B - A) / (B - F)``:
+
+   * ``no_change_since_calibration``: ``B <= F + tol`` and nothing named (a control);
+   * ``explained``: terms named, the share removed ``>= explained_change`` (0.70), the
+     remaining gap ``A <= F + tol``, and no fitted value at a bound;
+   * ``ambiguous``: as explained, but rival candidates explain the same residual about
+     equally (an ambiguity set, with the experiment that separates them);
+   * ``partially_explained``: terms named, but not all of the above (the residual's
+     signal and band, the values at a bound, or a change within the floor's tolerance
+     are reported);
+   * ``unexplained``: nothing named and ``B > F + tol``.
+
+   Without a floor (an uncalibrated model) the old absolute rule holds: ``explained``
+   when the held-out gap left (worst run) is within ``gap_tol`` or below ``1 -
+   explained_fraction`` of where it started, on the held-out and on all runs; a value
+   at a bound is never explained there either.  The report gives both gaps apart
+   (:meth:`Diagnosis.gaps_apart`): model vs healthy bench (the floor) and healthy bench
+   vs today (the change, the remaining gap, the share removed).
 """
 
 from __future__ import annotations
@@ -71,11 +94,13 @@ from .compare import (
 from .data import BenchRun, model_for
 from .errors import DiagnosisError
 from .fitting import FitOutcome, ParamEstimate, fit_parameters, neg2_log_likelihood
+from .floor import Floor, floor_of_profile
 from .lines import LineSummary, compare_lines, run_lines, summarize
 from .locate import RunLocation, locate_run, residual_band
 from .runner import simulate
 
-__all__ = ['AMBIGUOUS', 'CandidateFit', 'Diagnosis', 'DiagnosisOptions', 'diagnose',
+__all__ = ['AMBIGUOUS', 'EXPLAINED', 'NO_CHANGE', 'NO_GAP', 'PARTIAL', 'UNEXPLAINED',
+           'CandidateFit', 'Diagnosis', 'DiagnosisOptions', 'diagnose',
            'split_runs']
 
 SIGNALS = [c[0] for c in CHAIN]
@@ -88,6 +113,7 @@ EXPLAINED = 'explained'
 PARTIAL = 'partially_explained'
 UNEXPLAINED = 'unexplained'
 AMBIGUOUS = 'ambiguous'
+NO_CHANGE = 'no_change_since_calibration'
 SCREEN_U_1D = (0.2, 0.5, 0.8)
 """Unit coordinates of a one-parameter candidate's screening (points of the default
 11-point grid of the full fit, so they are reused there)."""
@@ -116,6 +142,7 @@ class DiagnosisOptions:
     min_step_gain: float = 0.10
     gap_tol: float = 0.03
     explained_fraction: float = 0.90
+    explained_change: float = 0.70
     grid_points: int = 11
     screen_keep: int = 6
     screen_margin: float = 20.0
@@ -130,6 +157,9 @@ class DiagnosisOptions:
             raise DiagnosisError(f'jobs: must be >= 1, got {self.jobs}')
         if self.max_terms < 1:
             raise DiagnosisError(f'max_terms: must be >= 1, got {self.max_terms}')
+        if not 0.0 < self.explained_change <= 1.0:
+            raise DiagnosisError(f'explained_change: must lie in (0, 1], got '
+                                 f'{self.explained_change}')
         if not 0.0 < self.gap_tol < 1.0:
             raise DiagnosisError(f'gap_tol: must lie in (0, 1), got {self.gap_tol}')
         if self.screen_keep < 0:
@@ -241,6 +271,7 @@ class Diagnosis:
     signals: dict[str, dict[str, np.ndarray]] = field(default_factory=dict, repr=False)
     ambiguity: list[dict] = field(default_factory=list)
     calibration: dict | None = None
+    floor: dict | None = None
 
     def selected_names(self) -> list[str]:
         return [s['name'] for s in self.selected]
@@ -259,31 +290,53 @@ class Diagnosis:
             'final_locations': [loc.to_dict() for loc in self.final_locations],
             'residual': self.residual, 'wall_s': self.wall_s,
             'ambiguity': self.ambiguity, 'calibration': self.calibration,
-            'gaps_apart': self.gaps_apart(),
+            'floor': self.floor, 'gaps_apart': self.gaps_apart(),
         }
 
     def gaps_apart(self) -> dict:
-        """The gap 'model vs healthy bench' (left after the calibration, from the
-        profile's calibration section; None for an uncalibrated model) and 'healthy bench
-        vs today' (this diagnosis: the calibrated model against these runs)."""
-        model_vs_healthy = None
-        if self.calibration:
+        """The gap 'model vs healthy bench' (the floor: what the model in use leaves on
+        the healthy bench's held-out runs; None without one) and 'healthy bench vs
+        today' (this diagnosis: the change since the calibration, what the named terms
+        leave of it and the share they remove), on one scale: the mean over the held-out
+        runs of the excess NRMSE of all compared signals."""
+        before = self.gap_before.get('held_out', {}).get('overall_excess_nrmse')
+        after = self.gap_after.get('held_out', {}).get('overall_excess_nrmse')
+        today = {'gap_nominal': before, 'gap_after_diagnosis': after}
+        fitted = None
+        if self.calibration:  # the calibration's own runs (in-sample), for the record
             gap = self.calibration.get('gap_model_vs_healthy_bench') or {}
-            after = gap.get('after') or {}
-            before = gap.get('before') or {}
-            model_vs_healthy = {
+            fitted = {
                 'base_model': self.calibration.get('model'),
                 'before_calibration_worst_excess_nrmse': max(
-                    (g['overall_excess_nrmse'] for g in before.values()), default=None),
+                    (g['overall_excess_nrmse'] for g in (gap.get('before') or {}).values()),
+                    default=None),
                 'after_calibration_worst_excess_nrmse': max(
-                    (g['overall_excess_nrmse'] for g in after.values()), default=None),
+                    (g['overall_excess_nrmse'] for g in (gap.get('after') or {}).values()),
+                    default=None),
                 'calibrated_on': [r.get('source') for r in self.calibration.get('runs', [])],
                 'date_utc': self.calibration.get('date_utc')}
-        return {'model_vs_healthy_bench': model_vs_healthy,
-                'healthy_bench_vs_today': {
-                    'nominal': self.gap_before.get('held_out', {}).get('overall_excess_nrmse'),
-                    'after_diagnosis': self.gap_after.get('held_out', {}).get(
-                        'overall_excess_nrmse')}}
+        if not self.floor:
+            return {'model_vs_healthy_bench': None, 'calibration_fit': fitted,
+                    'healthy_bench_vs_today': today}
+        f, tol = self.floor['excess_nrmse'], self.floor['tolerance']
+        change = None if before is None else before - f
+        left = None if after is None else after - f
+        today.update({
+            'change_since_calibration': change,
+            'change_left': left,
+            'change_significant': change is not None and change > tol,
+            'share_of_change_removed': _share(before, after, f, tol)})
+        return {'model_vs_healthy_bench': self.floor, 'calibration_fit': fitted,
+                'healthy_bench_vs_today': today}
+
+
+def _share(before: float | None, after: float | None, floor: float, tol: float
+           ) -> float | None:
+    """Share of the change since calibration removed, ``(B - A) / (B - F)``; None when
+    the change is within the floor's tolerance (a ratio of two small numbers)."""
+    if before is None or after is None or before - floor <= tol:
+        return None
+    return float((before - after) / (before - floor))
 
 
 # --------------------------------------------------------------------------
@@ -603,7 +656,7 @@ def load_model(model: str | Path | PlantParams, overrides: Mapping[str, Any] | N
 def diagnose(runs: Sequence[BenchRun], model: str | Path | PlantParams, *,
              train: Sequence[str] | None = None, options: DiagnosisOptions | None = None,
              model_overrides: Mapping[str, Any] | None = None,
-             keep_signals: bool = True) -> Diagnosis:
+             keep_signals: bool = True, floor: Floor | None = None) -> Diagnosis:
     """Diagnose the gap between the bench ``runs`` and the nominal ``model``.
 
     Parameters
@@ -621,6 +674,10 @@ def diagnose(runs: Sequence[BenchRun], model: str | Path | PlantParams, *,
         Plant overrides on top of ``model``.
     keep_signals
         Keep the nominal and final simulated signals for the plots.
+    floor
+        The residual of the model on the healthy bench (:mod:`.floor`); default the one
+        stored in the profile YAML ``model`` (``calibrate``), else none (the absolute
+        rule of the verdict).
     """
     global _CTX
     opts = options or DiagnosisOptions()
@@ -672,7 +729,23 @@ def diagnose(runs: Sequence[BenchRun], model: str | Path | PlantParams, *,
             calibration = profile_calibration(model)
         except (OSError, ValueError, ParameterError):
             calibration = None
-    base = dict(model=str(model_name), calibration=calibration, runs=run_info, train=tr_lab,
+    if floor is None and isinstance(model, (str, Path)) and calibration:
+        try:
+            floor = floor_of_profile(model)
+        except DiagnosisError as exc:
+            say(f'floor of {model}: {exc}; judged without it')
+            floor = None
+    floor_info = None
+    if floor is not None:
+        held_exps = [runs[i].experiment for i in held]
+        f_val, f_tol = floor.judge(held_exps)
+        floor_info = {**floor.to_dict(), 'excess_nrmse_all_runs': floor.excess_nrmse,
+                      'excess_nrmse': f_val, 'tolerance': f_tol,
+                      'judged_experiments': sorted(set(held_exps) & set(floor.experiments()))
+                      or sorted(floor.experiments())}
+        say(f'floor (model vs healthy bench): {f_val:.3f} ± {f_tol:.3f}')
+    base = dict(model=str(model_name), calibration=calibration, floor=floor_info,
+                runs=run_info, train=tr_lab,
                 held=held_lab, in_sample=in_sample, f_c_hz=f_c, options=_options_dict(opts),
                 nominal=nominal_eval, nominal_locations=nominal_locs)
     signals: dict[str, dict[str, np.ndarray]] = {}
@@ -734,7 +807,7 @@ def diagnose(runs: Sequence[BenchRun], model: str | Path | PlantParams, *,
         for i, r in enumerate(runs):
             signals[r.label]['corrected'] = ctx.simulate(i, final_model)
     verdict, summary = _verdict(opts, nominal_eval, final_eval, held_lab, tr_lab, selected,
-                                residual, in_sample, ambiguity)
+                                residual, in_sample, ambiguity, floor_info)
     say(summary)
     return Diagnosis(verdict, summary, ranking=ranking, steps=steps, selected=selected,
                      final=final_eval, final_locations=final_locs, residual=residual,
@@ -1051,7 +1124,14 @@ def _worst_signal(comp: RunComparison) -> str:
 def _verdict(opts: DiagnosisOptions, nominal: Evaluation, final: Evaluation,
              held: Sequence[str], train: Sequence[str], selected: Sequence[dict],
              residual: Sequence[dict], in_sample: bool,
-             ambiguity: Sequence[dict] = ()) -> tuple[str, str]:
+             ambiguity: Sequence[dict] = (), floor: Mapping[str, Any] | None = None
+             ) -> tuple[str, str]:
+    """The verdict and its summary (module docstring, step 5); ``floor``: the judged
+    floor (``excess_nrmse`` and ``tolerance`` for the held-out runs' experiments), or
+    None for the absolute rule."""
+    if floor is not None:
+        return _verdict_vs_floor(opts, nominal, final, held, selected, residual, in_sample,
+                                 ambiguity, floor)
     judge = list(held)
     before = nominal.overall_excess_nrmse(judge)
     after = final.overall_excess_nrmse(judge)
@@ -1093,6 +1173,70 @@ def _verdict(opts: DiagnosisOptions, nominal: Evaluation, final: Evaluation,
         f'significant gap remains (largest on {worst["worst_signal"]} of {worst["label"]}, '
         f'load-cell residual at {_band_text(worst)}): an effect outside the library, or a '
         'candidate whose form differs from the bench.' + bound_text + amb_text)
+
+
+def _ambiguity_text(ambiguity: Sequence[dict]) -> str:
+    if not ambiguity:
+        return ''
+    return ' Ambiguous: ' + '; '.join(
+        '{' + ', '.join(a['members']) + '} explain the same residual about equally'
+        + (f' (separate with {a["experiments"][0]["experiment"]})' if a['experiments']
+           else '') for a in ambiguity) + '.'
+
+
+def _verdict_vs_floor(opts: DiagnosisOptions, nominal: Evaluation, final: Evaluation,
+                      held: Sequence[str], selected: Sequence[dict],
+                      residual: Sequence[dict], in_sample: bool, ambiguity: Sequence[dict],
+                      floor: Mapping[str, Any]) -> tuple[str, str]:
+    """The verdict judged against the calibration's floor (module docstring, step 5)."""
+    f, tol = float(floor['excess_nrmse']), float(floor['tolerance'])
+    before = float(nominal.headline(held)['overall_excess_nrmse'])
+    after = float(final.headline(held)['overall_excess_nrmse'])
+    where = 'held-out' if not in_sample else 'in-sample'
+    share = _share(before, after, f, tol)
+    gaps = (f'model vs healthy bench (the floor) {f:.3f} ± {tol:.3f}; healthy bench vs today '
+            f'{before - f:+.3f} ({where} gap {before:.3f}')
+    gaps += (f' -> {after:.3f}, {100 * share:.0f} % of the change removed)' if selected
+             and share is not None else ')')
+    if not selected:
+        if before <= f + tol:
+            return NO_CHANGE, (
+                f'No change since calibration: the {where} gap {before:.3f} lies within the '
+                f'floor\'s tolerance ({f:.3f} + {tol:.3f}); nothing is named. ' + gaps + '.')
+        worst = max(residual, key=lambda r: r['excess_nrmse'])
+        return UNEXPLAINED, (
+            'Unexplained: the bench changed since the calibration, and no candidate earns '
+            'its place. ' + gaps + f'; largest on {worst["worst_signal"]} of '
+            f'{worst["label"]}, load-cell residual concentrated at {_band_text(worst)}.')
+    names = ' + '.join(s['name'] for s in selected)
+    bounded = [s for s in selected if s.get('at_bound')]
+    bound_text = (' Fitted at a bound (the true value may lie beyond it; not counted as '
+                  'explained): ' + '; '.join(f'{s["name"]} {s["estimate_text"]}'
+                                             for s in bounded) + '.') if bounded else ''
+    amb_text = _ambiguity_text(ambiguity)
+    at_floor = after <= f + tol
+    if share is None:
+        return PARTIAL, (
+            f'Partially explained by {names}: terms are named, but the change since the '
+            f'calibration is within the floor\'s tolerance (not counted as explained). '
+            + gaps + '.' + bound_text + amb_text)
+    if at_floor and share >= opts.explained_change and not bounded:
+        if ambiguity:
+            return AMBIGUOUS, ('The change since calibration is explained, but not by one '
+                               'name. ' + gaps + '.' + amb_text)
+        return EXPLAINED, f'Explained by {names}: ' + gaps + '; the gap left is at the floor.'
+    worst = max(residual, key=lambda r: r['excess_nrmse'])
+    short = []
+    if share < opts.explained_change:
+        short.append(f'less than {100 * opts.explained_change:.0f} % of the change removed')
+    if not at_floor:
+        short.append(f'the gap left is above the floor ({after:.3f} > {f + tol:.3f}: largest '
+                     f'on {worst["worst_signal"]} of {worst["label"]}, load-cell residual at '
+                     f'{_band_text(worst)})')
+    if bounded:
+        short.append('a value at a bound')
+    return PARTIAL, (f'Partially explained by {names}: ' + gaps + '; ' + '; '.join(short)
+                     + '.' + bound_text + amb_text)
 
 
 def _band_text(res: Mapping[str, Any]) -> str:

@@ -31,7 +31,7 @@ from sea_analysis.report import markdown_table, to_jsonable
 from .candidates import get_candidate
 from .compare import CHAIN, PRIMARY
 from .data import BenchRun
-from .engine import AMBIGUOUS, EXPLAINED, NO_GAP, PARTIAL, UNEXPLAINED, Diagnosis
+from .engine import AMBIGUOUS, EXPLAINED, NO_CHANGE, NO_GAP, PARTIAL, UNEXPLAINED, Diagnosis
 from .lines import Line, run_lines
 
 __all__ = ['write_diagnosis_report', 'diagnosis_markdown']
@@ -42,6 +42,7 @@ _VERDICT_TEXT = {
     PARTIAL: 'gap partly explained — a significant residual remains',
     UNEXPLAINED: 'gap not explained by any candidate',
     AMBIGUOUS: 'gap explained, but candidates tie: an ambiguity set, not one name',
+    NO_CHANGE: 'no change since calibration',
 }
 
 
@@ -81,26 +82,44 @@ def diagnosis_markdown(dg: Diagnosis, figures: Sequence[str] = ()) -> str:
                      f'Time {dg.wall_s:.0f} s.', '']
     apart = dg.gaps_apart()
     mvh = apart['model_vs_healthy_bench']
+    fit = apart.get('calibration_fit')
     hvt = apart['healthy_bench_vs_today']
     md += ['## Two gaps, apart', '']
     if mvh is None:
-        md += ['The model is not a calibrated profile: the gap below mixes **model vs healthy '
-               'bench** (form and parameter differences the bench always had) with **healthy '
-               'bench vs today** (what changed). Calibrate on healthy reference runs first '
-               '(`calibrate`, docs/diagnosis.md) to tell them apart.', '']
-    else:
-        md += [markdown_table(
-            ['gap', 'worst excess NRMSE', 'note'],
-            [['model vs healthy bench, before calibration',
-              _f(mvh['before_calibration_worst_excess_nrmse'], '.3f'),
-              f'base model `{mvh["base_model"]}`'],
-             ['model vs healthy bench, left after calibration',
-              _f(mvh['after_calibration_worst_excess_nrmse'], '.3f'),
-              f'calibrated {mvh["date_utc"]} on {", ".join(map(str, mvh["calibrated_on"]))}'],
-             ['healthy bench vs today (held-out, this diagnosis)', _f(hvt['nominal'], '.3f'),
-              'what changed since the calibration'],
-             ['healthy bench vs today, after the selected terms',
-              _f(hvt['after_diagnosis'], '.3f'), '']]), '']
+        md += ['The model has no floor (no calibration measured on held-out healthy runs): '
+               'the gap below mixes **model vs healthy bench** (form and parameter '
+               'differences the bench always had) with **healthy bench vs today** (what '
+               'changed). Calibrate on healthy reference runs first, with some held out '
+               '(`calibrate ... --held-out ...`, docs/diagnosis.md), to tell them apart.', '']
+    rows = []
+    if fit is not None:
+        rows += [['model vs healthy bench, before calibration (fitted runs, worst)',
+                  _f(fit['before_calibration_worst_excess_nrmse'], '.3f'),
+                  f'base model `{fit["base_model"]}`'],
+                 ['model vs healthy bench, left after calibration (fitted runs, worst)',
+                  _f(fit['after_calibration_worst_excess_nrmse'], '.3f'),
+                  f'calibrated {fit["date_utc"]} on {", ".join(map(str, fit["calibrated_on"]))}']]
+    if mvh is not None:
+        where = 'held-out' if mvh['held_out'] else 'in-sample (optimistic)'
+        rows += [['**model vs healthy bench: the floor** (mean)',
+                  f'{mvh["excess_nrmse"]:.3f} ± {mvh["tolerance"]:.3f}',
+                  f'{where} healthy runs of {", ".join(mvh["judged_experiments"])}; '
+                  'tolerance: two standard deviations of their own scatter']]
+    rows += [['today vs model, held-out (mean), before the diagnosis',
+              _f(hvt['gap_nominal'], '.3f'), ''],
+             ['today vs model, held-out (mean), after the selected terms',
+              _f(hvt['gap_after_diagnosis'], '.3f'), '']]
+    if mvh is not None:
+        rows += [['**healthy bench vs today: the change since calibration**',
+                  _f(hvt['change_since_calibration'], '+.3f'),
+                  'significant' if hvt['change_significant'] else
+                  "within the floor's tolerance"],
+                 ['change left after the selected terms', _f(hvt['change_left'], '+.3f'), ''],
+                 ['share of the change removed', _pct(hvt['share_of_change_removed']),
+                  'explained needs ≥ '
+                  f'{100 * dg.options.get("explained_change", 0.7):.0f} % and the gap left '
+                  'at the floor']]
+    md += [markdown_table(['gap', 'excess NRMSE, all compared signals', 'note'], rows), '']
     if dg.ambiguity:
         md += ['## Ambiguity', '',
                'These candidates explain the same held-out residual about equally (BIC within '

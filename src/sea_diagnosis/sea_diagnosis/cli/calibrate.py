@@ -2,7 +2,8 @@
 
 Examples
 --------
-``ros2 run sea_diagnosis calibrate bags/healthy_* --model as_built --out calibrated.yaml``
+``ros2 run sea_diagnosis calibrate bags/healthy_ol* bags/healthy_lf* --held-out
+bags/healthy_sf* bags/healthy_ms* --model as_built --out calibrated.yaml``
 
 ``ros2 run sea_diagnosis diagnose bags/today_* --model calibrated.yaml --out diagnosis``
 
@@ -11,7 +12,10 @@ pump mechanical efficiency, laminar and turbulent leakage, air fraction and poly
 index, hose compliance, spring stiffness, amplifier gain error and current-loop
 bandwidth, set-point delay) jointly on the reference bags, and writes a plant profile
 YAML with the fitted values, their uncertainties, the gap left and the provenance
-(bags, date, software version).  The profile is usable as ``--model`` by ``diagnose``
+(bags, date, software version), and the *floor*: the gap the calibrated model leaves on
+the ``--held-out`` healthy bags (not fitted; without them: on the fitted bags,
+flagged in-sample), per run and signal, which ``diagnose`` judges the change since the
+calibration against.  The profile is usable as ``--model`` by ``diagnose``
 and as the profile of the plant simulator.  Method: ``docs/diagnosis.md``.
 """
 
@@ -34,6 +38,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog='calibrate', description=__doc__.split('\n\n')[0],
         formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__.split('\n\n', 1)[1])
     parser.add_argument('bags', nargs='+', metavar='BAG', help='healthy reference bags')
+    parser.add_argument('--held-out', nargs='+', default=[], metavar='BAG',
+                        help='healthy bags not fitted: the floor is measured on them (same '
+                             'experiments as the bags to be diagnosed later)')
     parser.add_argument('--model', default='as_built',
                         help='plant to start from: profile name or YAML path (default as_built)')
     parser.add_argument('--model-set', action='extend', nargs='+', metavar='KEY=VALUE',
@@ -61,10 +68,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         for path in args.bags:
             say(f'reading {path}')
             runs.append(load_bag(path))
+        held_out = []
+        for path in args.held_out:
+            say(f'reading {path} (held out)')
+            held_out.append(load_bag(path))
         overrides = parse_assignments(args.model_set, '--model-set')
         result = calibrate(runs, args.model, jobs=args.jobs, f_c_hz=args.band,
                            max_nfev=args.max_iterations, fit_delay=not args.no_delay,
-                           model_overrides=overrides, progress=say)
+                           model_overrides=overrides, held_out=held_out, progress=say)
         path = result.write(args.out)
     except (CliError, DiagnosisError, ParameterError) as exc:
         return fail(str(exc))
@@ -74,6 +85,8 @@ def main(argv: Sequence[str] | None = None) -> int:
           f'{after:.3f} after calibration ({len(runs)} runs, {result.wall_s:.0f} s)')
     for e in result.estimates:
         print(f'  {e.name}: {e.text()}')
+    if result.floor is not None:
+        print(f'floor (model vs healthy bench): {result.floor.text()}')
     if result.delay_periods:
         print(f'  set-point delay: {result.delay_periods} control period(s)')
     print(f'profile: {path}')
