@@ -190,6 +190,11 @@ class Evaluation:
         vals = [math.sqrt(self.comparisons[k].excess_cost) for k in labels]
         return float(max(vals)) if vals else 0.0
 
+    def mean_overall_excess_nrmse(self, labels: Sequence[str]) -> float:
+        """Mean sqrt(excess cost) over ``labels`` (the headline's figure; the floor's)."""
+        vals = [math.sqrt(self.comparisons[k].excess_cost) for k in labels]
+        return float(np.mean(vals)) if vals else 0.0
+
     def headline(self, labels: Sequence[str]) -> dict:
         """Load-cell NRMSE, excess NRMSE, RMS gain error dB and phase error deg (means)."""
         if not labels:
@@ -199,8 +204,7 @@ class Evaluation:
         return {
             'load_cell_nrmse': float(np.mean([x.nrmse for x in g])),
             'load_cell_excess_nrmse': float(np.mean([x.excess_nrmse for x in g])),
-            'overall_excess_nrmse': float(np.mean(
-                [math.sqrt(self.comparisons[k].excess_cost) for k in labels])),
+            'overall_excess_nrmse': self.mean_overall_excess_nrmse(labels),
             'rms_gain_error_db': (float(np.sqrt(np.mean([s.rms_gain_error_db ** 2 for s in ls])))
                                   if ls else None),
             'rms_phase_error_deg': (float(np.sqrt(np.nanmean(
@@ -1190,8 +1194,8 @@ def _verdict_vs_floor(opts: DiagnosisOptions, nominal: Evaluation, final: Evalua
                       floor: Mapping[str, Any]) -> tuple[str, str]:
     """The verdict judged against the calibration's floor (module docstring, step 5)."""
     f, tol = float(floor['excess_nrmse']), float(floor['tolerance'])
-    before = float(nominal.headline(held)['overall_excess_nrmse'])
-    after = float(final.headline(held)['overall_excess_nrmse'])
+    before = nominal.mean_overall_excess_nrmse(held)
+    after = final.mean_overall_excess_nrmse(held)
     where = 'held-out' if not in_sample else 'in-sample'
     share = _share(before, after, f, tol)
     gaps = (f'model vs healthy bench (the floor) {f:.3f} ± {tol:.3f}; healthy bench vs today '

@@ -10,6 +10,8 @@ import pytest
 
 from sea_diagnosis.calibrate import CalParam, calibrate, default_parameters
 from sea_diagnosis.candidates import ParamDef
+from sea_diagnosis.engine import NO_GAP, DiagnosisOptions, diagnose
+from sea_diagnosis.floor import floor_of_profile
 from sea_diagnosis.validation import Case, generate_runs
 from sea_experiments.experiments import build_plan
 from sea_plant_sim.params import load_profile, profile_calibration
@@ -17,13 +19,17 @@ from sea_plant_sim.params import load_profile, profile_calibration
 BENCH = {'amplifier.gain_error': 0.85, 'fluid.air_fraction': 0.02}
 
 
-@pytest.fixture(scope='module')
-def runs():
+def _healthy(seed: int):
     plans = {'open_loop': build_plan('open_loop_sines', {
         'n_sines': 2, 'sine_duration_s': 1.5, 'rest_s': 0.3, 'settle_s': 0.3,
         'amplitude_law_nm_hz': 2.0})}
-    return generate_runs(Case('healthy', 'control', (), BENCH, 0, 4), nominal='as_built',
+    return generate_runs(Case('healthy', 'control', (), BENCH, 0, seed), nominal='as_built',
                          plans=plans)
+
+
+@pytest.fixture(scope='module')
+def runs():
+    return _healthy(4)
 
 
 def _two(base):
@@ -99,3 +105,32 @@ def test_pump_efficiencies_split_into_laminar_leakage_and_mechanical_efficiency(
     eta_m = base['pump.total_efficiency'] / base['pump.volumetric_efficiency']
     assert only_v['pump.total_efficiency'] == pytest.approx(0.8 * eta_m, rel=1e-12)
     assert math.isclose(by_name['extra_line_volume_m3'].pdef.upper, 2 * base.line_volume_m3)
+
+
+def test_floor_is_measured_on_held_out_runs_stored_and_read_back_by_diagnose(runs, tmp_path):
+    """A healthy repeat (other noise seed) held out of the fit: the floor is its residual
+    against the calibrated model, stored in the profile; a diagnosis against the profile
+    reads it and reports it as the gap 'model vs healthy bench'."""
+    base = load_profile('as_built')
+    repeat = _healthy(5)
+    cal = calibrate(runs, 'as_built', parameters=_two(base), jobs=1, fit_delay=False,
+                    held_out=repeat)
+    assert cal.floor is not None and cal.floor.held_out
+    run = cal.floor.runs['open_loop']
+    assert run['experiment'] == repeat[0].experiment
+    # the model is the bench's form: what is left is small, and noise is not counted
+    assert cal.floor.excess_nrmse < 0.03
+    assert set(run['signals_excess_nrmse']) >= {'load_cell_torque_nm', 'dp_pa'}
+    path = cal.write(tmp_path / 'calibrated.yaml')
+    back = floor_of_profile(path)
+    assert back == cal.floor
+    dg = diagnose(repeat, path, options=DiagnosisOptions(jobs=1), keep_signals=False)
+    assert dg.verdict == NO_GAP
+    apart = dg.gaps_apart()
+    assert apart['model_vs_healthy_bench']['excess_nrmse'] == pytest.approx(
+        cal.floor.excess_nrmse)
+    assert apart['healthy_bench_vs_today']['change_since_calibration'] == pytest.approx(
+        dg.gap_before['held_out']['overall_excess_nrmse'] - cal.floor.excess_nrmse)
+    # without held-out runs the fitted ones give it, flagged in-sample
+    insample = calibrate(runs, 'as_built', parameters=_two(base), jobs=1, fit_delay=False)
+    assert insample.floor is not None and not insample.floor.held_out

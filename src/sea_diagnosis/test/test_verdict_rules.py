@@ -1,5 +1,6 @@
-"""Verdict rules of issue 11.3: a value on a bound never counts as explained; candidates
-that tie give an ambiguity set and a separating experiment, not one name."""
+"""Verdict rules of issue 11: a value on a bound never counts as explained; candidates
+that tie give an ambiguity set and a separating experiment, not one name; against a
+calibrated model the change since the calibration is judged, relative to its floor."""
 
 from __future__ import annotations
 
@@ -8,7 +9,9 @@ from sea_diagnosis.compare import RunComparison
 from sea_diagnosis.engine import (
     AMBIGUOUS,
     EXPLAINED,
+    NO_CHANGE,
     PARTIAL,
+    UNEXPLAINED,
     DiagnosisOptions,
     Evaluation,
     _verdict,
@@ -58,3 +61,68 @@ def test_separating_experiment_follows_the_look_alikes() -> None:
                                    {'law': 'pd_ff', 'kp': 0.2})
     assert {e['experiment'] for e in mixed} == {'slow_triangle', 'pressure_step_hold'}
     assert all(e['params']['kp'] == 0.2 for e in mixed)
+
+
+# --------------------------------------------------------------------------
+# Verdicts against the calibration's floor (issue 11.1): the other-form bench's figures
+# --------------------------------------------------------------------------
+FLOOR = {'excess_nrmse': 0.056, 'tolerance': 0.013}
+
+
+def _gap(nrmse: float) -> Evaluation:
+    """Both runs at held-out excess NRMSE ``nrmse`` (all compared signals)."""
+    return _ev(nrmse ** 2)
+
+
+def _floor_verdict(before: float, after: float, selected: list[dict],
+                   ambiguity: tuple = ()) -> tuple[str, str]:
+    return _verdict(DiagnosisOptions(), _gap(before), _gap(after), ['b'], ['a'], selected,
+                    RESIDUAL, False, ambiguity, FLOOR)
+
+
+def test_control_at_the_floor_is_no_change_since_calibration() -> None:
+    """Nothing changed: today's gap is the floor (0.056 -> 0.056), nothing named."""
+    verdict, summary = _floor_verdict(0.056, 0.056, [])
+    assert verdict == NO_CHANGE
+    assert '0.056' in summary and 'nothing is named' in summary
+    # a control a little above the floor, within its tolerance, too
+    assert _floor_verdict(0.066, 0.066, [])[0] == NO_CHANGE
+
+
+def test_a_change_nothing_explains_is_unexplained() -> None:
+    verdict, _ = _floor_verdict(0.10, 0.10, [])
+    assert verdict == UNEXPLAINED
+
+
+def test_effect_removed_down_to_the_floor_is_explained() -> None:
+    """0.171 -> 0.046 against a 0.056 floor (the large leakage): the absolute rule said
+    'partially explained'; the change since calibration is all removed."""
+    verdict, summary = _floor_verdict(0.171, 0.046, [_term('orifice_leakage', False)])
+    assert verdict == EXPLAINED
+    assert '109 % of the change removed' in summary
+    # and the old, absolute rule on the same figures: partially explained
+    old, _ = _verdict(DiagnosisOptions(), _gap(0.171), _gap(0.046), ['b'], ['a'],
+                      [_term('orifice_leakage', False)], RESIDUAL, False)
+    assert old == PARTIAL
+
+
+def test_effect_at_the_floor_with_a_value_at_its_bound_is_not_explained() -> None:
+    verdict, summary = _floor_verdict(0.171, 0.046, [_term('orifice_leakage', True)])
+    assert verdict == PARTIAL
+    assert 'bound' in summary and 'orifice_leakage' in summary
+
+
+def test_fit_leaving_twice_the_floor_is_partially_explained() -> None:
+    """0.30 -> 0.112 (twice the floor): 77 % of the change removed, but the gap left
+    lies above the floor's tolerance."""
+    verdict, summary = _floor_verdict(0.30, 0.112, [_term('actuator_friction', False)])
+    assert verdict == PARTIAL
+    assert 'above the floor' in summary
+
+
+def test_too_small_a_share_of_the_change_is_partially_explained() -> None:
+    """The gap left is at the floor's edge, but the change was barely above it: 0.080 ->
+    0.068 removes 50 % of a 0.024 change."""
+    verdict, summary = _floor_verdict(0.080, 0.068, [_term('entrained_air', False)])
+    assert verdict == PARTIAL
+    assert 'less than 70 %' in summary

@@ -1,0 +1,57 @@
+"""The calibration's floor: its tolerance comes from the healthy runs' own scatter, it is
+judged per experiment, and it survives the profile YAML."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from sea_diagnosis.errors import DiagnosisError
+from sea_diagnosis.floor import Floor
+
+
+def _run(exp: str, nrmse: float, n_eff: float) -> dict:
+    return {'experiment': exp, 'overall_excess_nrmse': nrmse, 'load_cell_excess_nrmse': nrmse,
+            'signals_excess_nrmse': {'load_cell_torque_nm': nrmse, 'dp_pa': 2 * nrmse},
+            'n_eff': n_eff}
+
+
+def test_one_run_per_experiment_uses_the_sampling_scatter_of_each() -> None:
+    """The other-form bench's held-out healthy runs: 0.099 (n_eff 63) and 0.012 (n_eff 10).
+    Each RMS scatters by 1/sqrt(2 n_eff) of itself; today's run and the floor's both do."""
+    fl = Floor({'sf': _run('small_force', 0.0994, 62.9), 'ms': _run('multisine', 0.0121, 10.1)},
+               True, 30.0)
+    f, tol = fl.judge(['small_force', 'multisine'])
+    assert f == pytest.approx((0.0994 + 0.0121) / 2)
+    s2 = 0.0994 ** 2 / (2 * 62.9) + 0.0121 ** 2 / (2 * 10.1)
+    assert tol == pytest.approx(2.0 * math.sqrt(2.0 * s2) / 2.0)
+    assert 0.012 < tol < 0.014   # not the 0.12 the spread *between* experiments would give
+
+
+def test_repeats_of_an_experiment_give_their_spread() -> None:
+    fl = Floor({'a': _run('x', 0.050, 1e6), 'b': _run('x', 0.060, 1e6)}, True, 30.0)
+    f, tol = fl.judge(['x'])
+    assert f == pytest.approx(0.055)
+    # sample variance 5e-5, today's run plus the mean of two: x (1 + 1/2)
+    assert tol == pytest.approx(2.0 * math.sqrt(5e-5 * 1.5))
+
+
+def test_judged_on_the_experiments_of_todays_held_out_runs() -> None:
+    fl = Floor({'sf': _run('small_force', 0.10, 50.0), 'ms': _run('multisine', 0.02, 50.0)},
+               True, 30.0)
+    assert fl.judge(['multisine'])[0] == pytest.approx(0.02)
+    assert fl.judge(['unknown'])[0] == pytest.approx(0.06)   # none known: every run
+    assert fl.excess_nrmse == pytest.approx(0.06)
+
+
+def test_round_trip_and_per_signal() -> None:
+    fl = Floor({'sf': _run('small_force', 0.10, 50.0), 'ms': _run('multisine', 0.02, 9.0)},
+               False, 25.0, {'how': 'test'})
+    back = Floor.from_dict(fl.to_dict())
+    assert back == fl
+    assert back.to_dict()['tolerance'] == pytest.approx(fl.tolerance)
+    assert fl.per_signal()['dp_pa'] == pytest.approx(0.12)
+    assert 'in-sample' in fl.text()
+    with pytest.raises(DiagnosisError):
+        Floor.from_dict({'runs': {}})
