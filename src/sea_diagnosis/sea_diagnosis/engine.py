@@ -100,7 +100,7 @@ from .locate import RunLocation, locate_run, residual_band
 from .runner import simulate
 
 __all__ = ['AMBIGUOUS', 'EXPLAINED', 'NO_CHANGE', 'NO_GAP', 'PARTIAL', 'UNEXPLAINED',
-           'CandidateFit', 'Diagnosis', 'DiagnosisOptions', 'diagnose',
+           'CandidateFit', 'floor_verdict', 'Diagnosis', 'DiagnosisOptions', 'diagnose',
            'split_runs']
 
 SIGNALS = [c[0] for c in CHAIN]
@@ -1188,58 +1188,88 @@ def _ambiguity_text(ambiguity: Sequence[dict]) -> str:
            else '') for a in ambiguity) + '.'
 
 
+def floor_verdict(before: float, after: float, floor: float, tolerance: float, *,
+                  named: bool, at_bound: bool = False, ambiguous: bool = False,
+                  explained_change: float = 0.70) -> str:
+    """The verdict against a floor from the figures alone (module docstring, step 5).
+
+    Parameters
+    ----------
+    before, after
+        Today's held-out gap against the model in use, before and after the named terms
+        (mean over the held-out runs of the excess NRMSE of all compared signals).
+    floor, tolerance
+        The floor for the same experiments and its tolerance (:meth:`.floor.Floor.judge`).
+    named
+        Whether any term is named.
+    at_bound
+        Whether any named term's fitted value sits at a bound.
+    ambiguous
+        Whether rival candidates explain a named term's residual about equally.
+    explained_change
+        Least share of the change since calibration removed for "explained".
+    """
+    if not named:
+        return NO_CHANGE if before <= floor + tolerance else UNEXPLAINED
+    share = _share(before, after, floor, tolerance)
+    if share is None or at_bound or share < explained_change or after > floor + tolerance:
+        return PARTIAL
+    return AMBIGUOUS if ambiguous else EXPLAINED
+
+
 def _verdict_vs_floor(opts: DiagnosisOptions, nominal: Evaluation, final: Evaluation,
                       held: Sequence[str], selected: Sequence[dict],
                       residual: Sequence[dict], in_sample: bool, ambiguity: Sequence[dict],
                       floor: Mapping[str, Any]) -> tuple[str, str]:
-    """The verdict judged against the calibration's floor (module docstring, step 5)."""
+    """The verdict judged against the calibration's floor (:func:`floor_verdict`) and
+    its summary."""
     f, tol = float(floor['excess_nrmse']), float(floor['tolerance'])
     before = nominal.mean_overall_excess_nrmse(held)
     after = final.mean_overall_excess_nrmse(held)
     where = 'held-out' if not in_sample else 'in-sample'
     share = _share(before, after, f, tol)
+    bounded = [s for s in selected if s.get('at_bound')]
+    verdict = floor_verdict(before, after, f, tol, named=bool(selected),
+                            at_bound=bool(bounded), ambiguous=bool(ambiguity),
+                            explained_change=opts.explained_change)
     gaps = (f'model vs healthy bench (the floor) {f:.3f} ± {tol:.3f}; healthy bench vs today '
             f'{before - f:+.3f} ({where} gap {before:.3f}')
     gaps += (f' -> {after:.3f}, {100 * share:.0f} % of the change removed)' if selected
              and share is not None else ')')
-    if not selected:
-        if before <= f + tol:
-            return NO_CHANGE, (
-                f'No change since calibration: the {where} gap {before:.3f} lies within the '
-                f'floor\'s tolerance ({f:.3f} + {tol:.3f}); nothing is named. ' + gaps + '.')
-        worst = max(residual, key=lambda r: r['excess_nrmse'])
-        return UNEXPLAINED, (
-            'Unexplained: the bench changed since the calibration, and no candidate earns '
-            'its place. ' + gaps + f'; largest on {worst["worst_signal"]} of '
-            f'{worst["label"]}, load-cell residual concentrated at {_band_text(worst)}.')
+    worst = max(residual, key=lambda r: r['excess_nrmse']) if residual else None
+    where_text = (f'largest on {worst["worst_signal"]} of {worst["label"]}, load-cell residual '
+                  f'at {_band_text(worst)}' if worst else 'no residual located')
+    if verdict == NO_CHANGE:
+        return verdict, (f'No change since calibration: the {where} gap {before:.3f} lies '
+                         f'within the floor\'s tolerance ({f:.3f} + {tol:.3f}); nothing is '
+                         'named. ' + gaps + '.')
+    if verdict == UNEXPLAINED:
+        return verdict, ('Unexplained: the bench changed since the calibration, and no '
+                         'candidate earns its place. ' + gaps + '; ' + where_text + '.')
     names = ' + '.join(s['name'] for s in selected)
-    bounded = [s for s in selected if s.get('at_bound')]
     bound_text = (' Fitted at a bound (the true value may lie beyond it; not counted as '
                   'explained): ' + '; '.join(f'{s["name"]} {s["estimate_text"]}'
                                              for s in bounded) + '.') if bounded else ''
     amb_text = _ambiguity_text(ambiguity)
-    at_floor = after <= f + tol
+    if verdict == AMBIGUOUS:
+        return verdict, ('The change since calibration is explained, but not by one name. '
+                         + gaps + '.' + amb_text)
+    if verdict == EXPLAINED:
+        return verdict, f'Explained by {names}: ' + gaps + '; the gap left is at the floor.'
     if share is None:
-        return PARTIAL, (
+        return verdict, (
             f'Partially explained by {names}: terms are named, but the change since the '
-            f'calibration is within the floor\'s tolerance (not counted as explained). '
+            'calibration is within the floor\'s tolerance (not counted as explained). '
             + gaps + '.' + bound_text + amb_text)
-    if at_floor and share >= opts.explained_change and not bounded:
-        if ambiguity:
-            return AMBIGUOUS, ('The change since calibration is explained, but not by one '
-                               'name. ' + gaps + '.' + amb_text)
-        return EXPLAINED, f'Explained by {names}: ' + gaps + '; the gap left is at the floor.'
-    worst = max(residual, key=lambda r: r['excess_nrmse'])
     short = []
     if share < opts.explained_change:
         short.append(f'less than {100 * opts.explained_change:.0f} % of the change removed')
-    if not at_floor:
-        short.append(f'the gap left is above the floor ({after:.3f} > {f + tol:.3f}: largest '
-                     f'on {worst["worst_signal"]} of {worst["label"]}, load-cell residual at '
-                     f'{_band_text(worst)})')
+    if after > f + tol:
+        short.append(f'the gap left is above the floor ({after:.3f} > {f + tol:.3f}: '
+                     + where_text + ')')
     if bounded:
         short.append('a value at a bound')
-    return PARTIAL, (f'Partially explained by {names}: ' + gaps + '; ' + '; '.join(short)
+    return verdict, (f'Partially explained by {names}: ' + gaps + '; ' + '; '.join(short)
                      + '.' + bound_text + amb_text)
 
 
