@@ -54,10 +54,20 @@ from sea_plant_sim.params import PlantParams, load_profile
 
 from .candidates import EFFECTS
 from .data import BenchRun, from_record, load_bag, setup_from_plan
-from .engine import EXPLAINED, NO_GAP, Diagnosis, DiagnosisOptions, default_progress, diagnose
+from .engine import (
+    EXPLAINED,
+    NO_GAP,
+    Diagnosis,
+    DiagnosisOptions,
+    default_progress,
+    diagnose,
+    floor_verdict,
+)
+from .floor import Floor, floor_of_profile, measure_floor
 from .runner import simulate
 
 __all__ = ['EXPERIMENT_SET', 'Calibration', 'Case', 'TrueEffect', 'calibrate_on_healthy',
+           'healthy_floor', 'rescore', 'rescore_markdown',
            'draw_cases', 'generate_other_runs', 'generate_runs', 'other_cases', 'run_case',
            'run_other_case', 'score_case']
 
@@ -838,6 +848,9 @@ class Calibration:
         The same against the calibrated model ("model vs healthy bench" left over).
     terms
         What the calibration changed (candidate names with their fitted text).
+    floor
+        The calibrated model's residual on the healthy held-out runs (:mod:`.floor`):
+        the cases' verdicts are judged against it.
     """
 
     model: Any
@@ -847,6 +860,7 @@ class Calibration:
     healthy_gap_nominal: float | None = None
     healthy_gap_calibrated: float | None = None
     terms: tuple[str, ...] = ()
+    floor: Floor | None = None
 
     def to_dict(self) -> dict[str, Any]:
         model = self.model if isinstance(self.model, str) else (
@@ -856,7 +870,8 @@ class Calibration:
                 'healthy_verdict': self.healthy_verdict,
                 'healthy_gap_nominal': self.healthy_gap_nominal,
                 'healthy_gap_calibrated': self.healthy_gap_calibrated,
-                'terms': list(self.terms)}
+                'terms': list(self.terms),
+                'floor': self.floor.to_dict() if self.floor is not None else None}
 
 
 def _held_gap(dg: Diagnosis, after: bool) -> float:
@@ -936,7 +951,8 @@ def calibrate_on_healthy(*, nominal: str = NOMINAL, bag_dir: str | Path | None =
     if cal_mod is not None:
         # fitted on the training runs only: the held-out runs judge the calibration
         calibrated = cal_mod.calibrate([r for r in runs if r.label in train], nominal,
-                                       jobs=jobs, progress=progress)
+                                       jobs=jobs, progress=progress,
+                                       held_out=[r for r in runs if r.label not in train])
         if out_dir is not None:
             calibrated.write(Path(out_dir) / 'calibrated.yaml')
         model = calibrated.params
@@ -953,16 +969,13 @@ def calibrate_on_healthy(*, nominal: str = NOMINAL, bag_dir: str | Path | None =
                                              ' (none selected)'))
     if out_dir is not None and isinstance(model, PlantParams) and cal_mod is None:
         write_profile(model, Path(out_dir) / 'calibrated.yaml', nominal, how)
-    if model is nominal:
-        gap_cal = gap_nominal
-    elif cal_mod is None:
-        gap_cal = _held_gap(dg, after=True)
-    else:
-        check = diagnose(runs, model, train=train,
-                         options=DiagnosisOptions(jobs=jobs, max_terms=1))
-        gap_cal = _held_gap(check, after=False)
+    if cal_mod is not None:
+        floor = calibrated.floor
+    else:  # the same measurement calibrate makes, on the held-out healthy runs
+        floor = measure_floor([r for r in runs if r.label not in train], model,
+                              provenance={'how': how})
     return Calibration(model, how, time.perf_counter() - t0, dg.verdict, gap_nominal,
-                       gap_cal, terms)
+                       floor.excess_nrmse, terms, floor)
 
 
 def run_other_case(case: Case, calibration: Calibration, *,
@@ -976,19 +989,128 @@ def run_other_case(case: Case, calibration: Calibration, *,
     plans = plans or experiment_plans()
     runs = generate_other_runs(case, bag_dir=bag_dir, plans=plans)
     train = [r.label for r, lab in zip(runs, plans) if lab in TRAIN]
-    dg = diagnose(runs, calibration.model, train=train, options=options)
+    dg = diagnose(runs, calibration.model, train=train, options=options,
+                  floor=calibration.floor)
     scores = score_case(case, dg, runs[0].setup.control_period_s * 1e3)
-    floor = calibration.healthy_gap_calibrated
     before = scores['held_gap_before']
     removed = scores.get('held_gap_removed_true')
-    if floor is not None and removed is not None and before - floor > dg.options['gap_tol']:
+    if dg.floor is not None:
+        floor, tol = dg.floor['excess_nrmse'], dg.floor['tolerance']
+    else:
+        floor, tol = calibration.healthy_gap_calibrated, dg.options['gap_tol']
+    if floor is not None and removed is not None and before - floor > tol:
         # of the change since the healthy bench only (the form gap left by the
         # calibration is not the case's effect); not scored when the change itself is
-        # within the tolerance (the ratio of two small numbers says nothing)
+        # within the floor's tolerance (the ratio of two small numbers says nothing)
         scores['held_change_removed_true'] = removed * before / (before - floor)
     return CaseResult(case, dg.verdict, dg.selected_names(),
                       dg.selected_names()[0] if dg.selected else None, scores,
                       time.perf_counter() - t0, dg)
+
+
+def healthy_floor(model: str | Path | PlantParams, *,
+                  plans: Mapping[str, ExperimentPlan] | None = None) -> Floor:
+    """The floor of ``model`` on the other bench's healthy held-out runs: the one stored
+    in the profile when it has one, else measured on the healthy runs (seed
+    :data:`HEALTHY_SEED`, regenerated: deterministic) the way ``calibrate`` does."""
+    if isinstance(model, (str, Path)):
+        stored = floor_of_profile(model)
+        if stored is not None:
+            return stored
+        params = load_profile(model)
+    else:
+        params = model
+    plans = plans or experiment_plans()
+    healthy = Case('o_healthy', 'control', (), {}, 0, HEALTHY_SEED, 'healthy', 'other')
+    runs = generate_other_runs(healthy, plans=plans)
+    held = [r for r, lab in zip(runs, plans) if lab not in TRAIN]
+    return measure_floor(held, params, provenance={
+        'how': f'the healthy runs (seed {HEALTHY_SEED}) held out of the calibration, '
+               'regenerated'})
+
+
+def rescore(results: Mapping[str, Any], floor: Floor | None, *,
+            explained_change: float = 0.70) -> dict[str, Any]:
+    """The stored cases' verdicts under the floor rule (:func:`.engine.floor_verdict`).
+
+    The fits are the stored ones; only the verdict rule changes.  Per case: the stored
+    verdict, the new one, the change since calibration and the share of it removed.
+    Without a floor (the exact-form benches: no calibration) the absolute rule stands and
+    the verdicts are the stored ones.  Counts of each verdict per case category, before
+    and after.
+    """
+    known = {c.name: c.category for c in other_cases()} if results.get('bench') == 'other' \
+        else {}
+    rows = []
+    for r in results['cases']:
+        s = r['scores']
+        name = r['case']['name']
+        cat = known.get(name, r['case']['category'])
+        before, after = s.get('held_gap_before'), s.get('held_gap_after_final')
+        row = {'case': name, 'category': cat, 'selected': r['selected'],
+               'at_bound': s.get('at_bound_terms', []),
+               'ambiguity': [a['members'] if isinstance(a, dict) else a
+                             for a in s.get('ambiguity', [])],
+               'held_gap_before': before, 'held_gap_after': after,
+               'verdict_before': r['verdict'], 'verdict_after': r['verdict']}
+        if floor is not None and before is not None and after is not None \
+                and r['verdict'] != NO_GAP:
+            f, tol = floor.judge()
+            row['change_since_calibration'] = before - f
+            row['share_of_change_removed'] = (
+                (before - after) / (before - f) if before - f > tol else None)
+            row['verdict_after'] = floor_verdict(
+                before, after, f, tol, named=bool(r['selected']),
+                at_bound=bool(row['at_bound']), ambiguous=bool(row['ambiguity']),
+                explained_change=explained_change)
+        rows.append(row)
+    counts: dict[str, dict[str, dict[str, int]]] = {}
+    for row in rows:
+        for when in ('before', 'after'):
+            c = counts.setdefault(row['category'], {}).setdefault(when, {})
+            c[row[f'verdict_{when}']] = c.get(row[f'verdict_{when}'], 0) + 1
+    out: dict[str, Any] = {'bench': results.get('bench'), 'command': results.get('command'),
+                           'rule': 'floor' if floor is not None else 'absolute (no floor)',
+                           'explained_change': explained_change, 'cases': rows,
+                           'counts': counts}
+    if floor is not None:
+        f, tol = floor.judge()
+        out['floor'] = {**floor.to_dict(), 'judged': f, 'judged_tolerance': tol}
+    return out
+
+
+def rescore_markdown(res: Mapping[str, Any]) -> str:
+    """The rescoring as Markdown: counts per category before and after, then per case."""
+    lines = ['# Verdicts rescored', '', f'Results of: `{res.get("command")}`', '',
+             f'Rule: {res["rule"]}. The fits are the stored ones; only the verdict rule '
+             'changed.', '']
+    if res.get('floor'):
+        fl = res['floor']
+        where = 'held-out' if fl['held_out'] else 'in-sample'
+        lines += [f'Floor (model vs healthy bench, {where} '
+                  f'healthy runs): {fl["judged"]:.3f} ± {fl["judged_tolerance"]:.3f} excess '
+                  'NRMSE of all compared signals (mean of the runs; tolerance: two standard '
+                  'deviations of their own scatter).', '']
+    verdicts = sorted({v for c in res['counts'].values() for w in c.values() for v in w})
+    lines += ['| category | rule | ' + ' | '.join(verdicts) + ' |',
+              '|---|---|' + '---|' * len(verdicts)]
+    for cat, c in res['counts'].items():
+        for when in ('before', 'after'):
+            lines.append(f'| {cat} | {when} | ' + ' | '.join(
+                str(c[when].get(v, 0)) for v in verdicts) + ' |')
+    lines += ['', '| case | category | selected | held-out gap before → after | change since '
+              'calibration | share removed | verdict before | verdict after |',
+              '|---|---|---|---|---|---|---|---|']
+    for r in res['cases']:
+        ch = r.get('change_since_calibration')
+        sh = r.get('share_of_change_removed')
+        gap = (f'{r["held_gap_before"]:.3f} → {r["held_gap_after"]:.3f}'
+               if r['held_gap_before'] is not None and r['held_gap_after'] is not None else '—')
+        lines.append(f'| {r["case"]} | {r["category"]} | {" + ".join(r["selected"]) or "—"} | '
+                     f'{gap} | {"—" if ch is None else f"{ch:+.3f}"} | '
+                     f'{"—" if sh is None else f"{100 * sh:.0f} %"} | {r["verdict_before"]} | '
+                     f'{r["verdict_after"]} |')
+    return '\n'.join(lines) + '\n'
 
 
 QUICK_EXACT = ('pump_leakage_1', 'control_1', 'current_saturation')

@@ -10,6 +10,12 @@ The harness itself is
 ``--bench other``: the independent emulator (:mod:`sea_diagnosis.other_bench`), calibrated
 first on its healthy runs (``--calibration``), then every case diagnosed against the
 calibrated model.  ``--quick``: a small case set (the tests' and a first look's).
+
+``--rescore DIR``: no diagnosis; the stored results of an earlier run (``DIR/results.json``)
+get the verdicts of the floor rule (the fits are the stored ones; only the verdict rule
+changes): ``DIR/rescored.json`` and ``DIR/rescored.md``.  The floor: the one in the
+results (a run of this tree), else the one in ``--calibrated YAML`` or
+``DIR/calibration/calibrated.yaml``, else measured on the healthy held-out runs against it.
 """
 
 from __future__ import annotations
@@ -22,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from sea_diagnosis.engine import DiagnosisOptions, default_progress
+from sea_diagnosis.floor import Floor
 from sea_diagnosis.validation import (
     CALIBRATION_METHODS,
     QUICK_EXACT,
@@ -30,7 +37,10 @@ from sea_diagnosis.validation import (
     aggregate,
     calibrate_on_healthy,
     draw_cases,
+    healthy_floor,
     other_cases,
+    rescore,
+    rescore_markdown,
     results_markdown,
     run_case,
     run_other_case,
@@ -81,7 +91,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--thesis', action='store_true',
                         help='only the thesis case: thesis_bench bags against as_built and '
                              'thesis_sim (reports in OUT/thesis)')
+    parser.add_argument('--rescore', default=None, metavar='DIR',
+                        help='rescore the stored results in DIR with the floor rule (no '
+                             'diagnosis): DIR/rescored.json and DIR/rescored.md')
     args = parser.parse_args(argv)
+    if args.rescore:
+        return _rescore(Path(args.rescore), args.calibrated)
     out = Path(args.out)
     cases = other_cases() if args.bench == 'other' else draw_cases(args.seed)
     wanted = args.cases or (list(QUICK_OTHER if args.bench == 'other' else QUICK_EXACT)
@@ -117,8 +132,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     t0 = time.perf_counter()
     calibration = None
     if args.bench == 'other' and args.calibrated:
+        floor = healthy_floor(args.calibrated)
         calibration = Calibration(load_profile(args.calibrated),
-                                  f'given: {Path(args.calibrated).name}')
+                                  f'given: {Path(args.calibrated).name}',
+                                  healthy_gap_calibrated=floor.excess_nrmse, floor=floor)
         print(f'[validation] diagnosing against {args.calibrated}', file=sys.stderr)
     elif args.bench == 'other':
         calibration = calibrate_on_healthy(
@@ -142,6 +159,31 @@ def main(argv: Sequence[str] | None = None) -> int:
               f'{json.dumps(res.scores, default=str)}', file=sys.stderr, flush=True)
         _write(out, results, command, args.bench, calibration, done=i == len(cases))
     print(json.dumps(aggregate(results), indent=1))
+    return 0
+
+
+def _rescore(results_dir: Path, calibrated: str | None) -> int:
+    """``--rescore``: the stored results with the floor rule (module docstring)."""
+    path = results_dir / 'results.json'
+    if not path.is_file():
+        return fail(f'--rescore: no {path}')
+    results = json.loads(path.read_text())
+    floor = None
+    if results.get('bench') == 'other':
+        stored = (results.get('calibration') or {}).get('floor')
+        if stored:
+            floor = Floor.from_dict(stored)
+        else:
+            profile = Path(calibrated) if calibrated else (
+                results_dir / 'calibration' / 'calibrated.yaml')
+            if not profile.is_file():
+                return fail(f'--rescore: the results hold no floor and there is no {profile} '
+                            '(give --calibrated YAML)')
+            floor = healthy_floor(profile)
+    res = rescore(results, floor)
+    (results_dir / 'rescored.json').write_text(json.dumps(res, indent=1, default=str))
+    (results_dir / 'rescored.md').write_text(rescore_markdown(res))
+    print(rescore_markdown(res))
     return 0
 
 
