@@ -55,3 +55,34 @@ def test_round_trip_and_per_signal() -> None:
     assert 'in-sample' in fl.text()
     with pytest.raises(DiagnosisError):
         Floor.from_dict({'runs': {}})
+
+
+def _stored(name: str, category: str, verdict: str, before: float, after: float,
+            selected: list[str], at_bound: list[str] | None = None) -> dict:
+    return {'case': {'name': name, 'category': category}, 'verdict': verdict,
+            'selected': selected, 'scores': {'held_gap_before': before,
+                                             'held_gap_after_final': after,
+                                             'at_bound_terms': at_bound or []}}
+
+
+def test_rescoring_stored_results_changes_only_the_verdict_rule() -> None:
+    """Stored other-form figures: the control (0.056 -> 0.056) lands on 'no change', the
+    large leakage (0.171 -> 0.046) on 'explained', the thesis-like set with a value at
+    its bound stays partial; without a floor (exact form) nothing changes."""
+    from sea_diagnosis.validation import rescore
+
+    fl = Floor({'sf': _run('small_force', 0.0994, 62.9), 'ms': _run('multisine', 0.0121, 10.1)},
+               True, 30.0)
+    cases = [_stored('c', 'control', 'unexplained', 0.0557, 0.0557, []),
+             _stored('l', 'single', 'partially_explained', 0.171, 0.046, ['orifice_leakage']),
+             _stored('t', 'combination', 'partially_explained', 0.604, 0.256,
+                     ['orifice_leakage', 'actuator_friction'], ['orifice_leakage'])]
+    res = rescore({'bench': 'other', 'cases': cases}, fl)
+    assert [r['verdict_after'] for r in res['cases']] == [
+        'no_change_since_calibration', 'explained', 'partially_explained']
+    assert res['cases'][1]['share_of_change_removed'] == pytest.approx(
+        (0.171 - 0.046) / (0.171 - fl.excess_nrmse))
+    assert res['counts']['control'] == {'before': {'unexplained': 1},
+                                        'after': {'no_change_since_calibration': 1}}
+    same = rescore({'bench': 'exact', 'cases': cases}, None)
+    assert all(r['verdict_after'] == r['verdict_before'] for r in same['cases'])
