@@ -747,6 +747,11 @@ def diagnose(runs: Sequence[BenchRun], model: str | Path | PlantParams, *,
                       'excess_nrmse': f_val, 'tolerance': f_tol,
                       'judged_experiments': sorted(set(held_exps) & set(floor.experiments()))
                       or sorted(floor.experiments())}
+        if abs(floor.analysis_band_hz - f_c) > 1e-6:
+            # the floor's figures are of another band: comparable only roughly
+            floor_info['band_mismatch_hz'] = [floor.analysis_band_hz, f_c]
+            say(f'floor measured in 0-{floor.analysis_band_hz:.0f} Hz, this diagnosis in '
+                f'0-{f_c:.0f} Hz: give --band {floor.analysis_band_hz:g} to compare alike')
         say(f'floor (model vs healthy bench): {f_val:.3f} ± {f_tol:.3f}')
     base = dict(model=str(model_name), calibration=calibration, floor=floor_info,
                 runs=run_info, train=tr_lab,

@@ -104,7 +104,10 @@ def diagnosis_markdown(dg: Diagnosis, figures: Sequence[str] = ()) -> str:
         rows += [['**model vs healthy bench: the floor** (mean)',
                   f'{mvh["excess_nrmse"]:.3f} ± {mvh["tolerance"]:.3f}',
                   f'{where} healthy runs of {", ".join(mvh["judged_experiments"])}; '
-                  'tolerance: two standard deviations of their own scatter']]
+                  'tolerance: two standard deviations of their own scatter'
+                  + ('; **measured in another analysis band** ({:.0f} Hz against {:.0f} Hz: '
+                     'give `--band`)'.format(*mvh['band_mismatch_hz'])
+                     if mvh.get('band_mismatch_hz') else '')]]
     rows += [['today vs model, held-out (mean), before the diagnosis',
               _f(hvt['gap_nominal'], '.3f'), ''],
              ['today vs model, held-out (mean), after the selected terms',

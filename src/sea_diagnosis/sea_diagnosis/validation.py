@@ -53,6 +53,7 @@ from sea_msgs_py import contract
 from sea_plant_sim.params import PlantParams, load_profile
 
 from .candidates import EFFECTS
+from .compare import analysis_band_hz
 from .data import BenchRun, from_record, load_bag, setup_from_plan
 from .engine import (
     EXPLAINED,
@@ -973,7 +974,7 @@ def calibrate_on_healthy(*, nominal: str = NOMINAL, bag_dir: str | Path | None =
         floor = calibrated.floor
     else:  # the same measurement calibrate makes, on the held-out healthy runs
         floor = measure_floor([r for r in runs if r.label not in train], model,
-                              provenance={'how': how})
+                              f_c_hz=analysis_band_hz(runs), provenance={'how': how})
     return Calibration(model, how, time.perf_counter() - t0, dg.verdict, gap_nominal,
                        floor.excess_nrmse, terms, floor)
 
@@ -1024,7 +1025,7 @@ def healthy_floor(model: str | Path | PlantParams, *,
     healthy = Case('o_healthy', 'control', (), {}, 0, HEALTHY_SEED, 'healthy', 'other')
     runs = generate_other_runs(healthy, plans=plans)
     held = [r for r, lab in zip(runs, plans) if lab not in TRAIN]
-    return measure_floor(held, params, provenance={
+    return measure_floor(held, params, f_c_hz=analysis_band_hz(runs), provenance={
         'how': f'the healthy runs (seed {HEALTHY_SEED}) held out of the calibration, '
                'regenerated'})
 
