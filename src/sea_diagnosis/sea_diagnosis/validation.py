@@ -594,7 +594,9 @@ def results_markdown(results: Sequence[CaseResult], agg: Mapping[str, Any], comm
                  f'Healthy bench vs nominal model: {calibration.healthy_verdict}, held-out '
                  f'excess NRMSE {g0:.3f}' if g0 is not None else '',
                  f'Healthy bench vs calibrated model: held-out excess NRMSE {g1:.3f}'
-                 if g1 is not None else '', '',
+                 if g1 is not None else '',
+                 f'Floor the verdicts are judged against: {calibration.floor.text()}.'
+                 if calibration.floor is not None else '', '',
                  f'False terms named in effect cases: {agg["effect_cases_false_terms"]} in '
                  f'{agg["effect_cases_with_false_terms"]} cases; ambiguity sets reported: '
                  f'{agg["ambiguity_sets_reported"]}; parameter error within ±25 % where '
