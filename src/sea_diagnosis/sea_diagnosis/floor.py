@@ -20,7 +20,7 @@ every found effect "partially explained".  The floor is that residual, measured 
 **Tolerance** (:meth:`Floor.judge`): the scatter of the floor itself, from the healthy
 runs.  Today's held-out gap is the mean over its held-out runs of the overall excess
 NRMSE; the floor it is held against is the mean over the healthy runs *of the same
-experiments* (the two figures differ a lot between experiments: on the other-form bench
+experiments* (the figures differ a lot between experiments: on the other-form bench
 0.099 for the small-force run and 0.012 for the multisine, so the spread *between*
 experiments says nothing about a repeat).  The scatter of one experiment's figure:
 
