@@ -573,7 +573,17 @@ def aggregate(results: Sequence[CaseResult]) -> dict[str, Any]:
         'out_of_library_false_claims': sum(r.scores['false_claim'] for r in ool),
         'out_of_library': len(ool),
         'mean_case_wall_s': float(np.mean([r.wall_s for r in results])) if results else None,
+        'verdict_counts': _verdict_counts((r.case.category, r.verdict) for r in results),
     }
+
+
+def _verdict_counts(pairs: Any) -> dict[str, dict[str, int]]:
+    """Number of cases of each verdict, per case category."""
+    out: dict[str, dict[str, int]] = {}
+    for category, verdict in pairs:
+        c = out.setdefault(category, {})
+        c[verdict] = c.get(verdict, 0) + 1
+    return out
 
 
 # --------------------------------------------------------------------------
@@ -625,6 +635,9 @@ def results_markdown(results: Sequence[CaseResult], agg: Mapping[str, Any], comm
              f'| out-of-library reported unexplained | '
              f'{_pct(agg["out_of_library_reported_unexplained"])} | all |',
              f'| mean time per case | {agg["mean_case_wall_s"]:.0f} s | |', '',
+             'Verdicts per case class: ' + '; '.join(
+                 f'{cat}: ' + ', '.join(f'{n} {v}' for v, n in sorted(c.items()))
+                 for cat, c in agg.get('verdict_counts', {}).items()) + '.', '',
              '| case | category | drawn | verdict | selected | param. error | held-out gap '
              'removed (true) | at bound | note |', '|---|---|---|---|---|---|---|---|---|']
     for r in results:
