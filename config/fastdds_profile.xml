@@ -1,18 +1,36 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!--
   Fast DDS defaults for the bench's processes (set by scripts/env.sh through
-  FASTRTPS_DEFAULT_PROFILES_FILE; ROS QoS settings still apply on top).
+  FASTRTPS_DEFAULT_PROFILES_FILE; the ROS QoS settings still apply on top).
+  Measured on the development machine, see docs/reliability.md, "DDS timing".
 
-  A reliable writer repairs a lost sample only when its reader answers the writer's
-  next heartbeat. Fast DDS sends one every 3 s by default: a sample dropped on a full
+  Participant announcements every 0.25 s, not 3 s: a process that starts (or restarts)
+  reaches the running ones at once, but each of them answers only with its next
+  periodic announcement. A restarted controller waited up to 3 s for the reference's
+  publisher while the driver already took its commands; a new subscriber saw a running
+  publisher 0.0-2.8 s after its node was created (8 starts) with the default, and
+  0.0-0.25 s with this setting.
+
+  Reliable writers' heartbeat every 50 ms, not 3 s: a writer repairs a lost sample only
+  when its reader answers the writer's next heartbeat. A sample dropped on a full
   shared-memory queue of a busy reader (the recorder takes ~15 topics at the control
-  rate) then arrives up to 3 s late, and a sparse topic has no later sample to reveal
-  the loss sooner. The experiment events were seen missing from a killed recorder's
-  bag in this way. 50 ms bounds the repair delay; it adds about 20 small messages per
-  second per writer and reader pair.
+  rate) then arrives up to 3 s late, and a sparse topic (the experiment events) has no
+  later sample to reveal the loss sooner.
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
+    <participant profile_name="sea_bench_participant" is_default_profile="true">
+      <rtps>
+        <builtin>
+          <discovery_config>
+            <leaseAnnouncement>
+              <sec>0</sec>
+              <nanosec>250000000</nanosec>
+            </leaseAnnouncement>
+          </discovery_config>
+        </builtin>
+      </rtps>
+    </participant>
     <data_writer profile_name="sea_bench_writer" is_default_profile="true">
       <times>
         <heartbeatPeriod>
