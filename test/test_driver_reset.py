@@ -50,8 +50,9 @@ class ResetProbe(BenchProbe):
         assert self.spin_until(future.done, timeout_s)
         return future.result()
 
-    def first_answer_s(self, after_ns: int, timeout_s: float = 60.0) -> float:
-        """Stamp (s) of the first spring sample after ``after_ns`` beyond 1 N·m.
+    def first_answer_s(self, after_ns: int, level_nm: float = 1.0,
+                       timeout_s: float = 60.0) -> float:
+        """Stamp (s) of the first spring sample after ``after_ns`` beyond ``level_nm``.
 
         The reference reaches a controller only once it has discovered the reference's
         publisher: on an idle machine the lockstep bench can run a second or more of sim
@@ -62,7 +63,7 @@ class ResetProbe(BenchProbe):
         def answered() -> bool:
             nonlocal seen
             for s, v in self.spring[seen:]:
-                if s > after_ns and abs(v) > 1.0:
+                if s > after_ns and abs(v) > level_nm:
                     return True
             seen = len(self.spring)
             return False
@@ -70,13 +71,13 @@ class ResetProbe(BenchProbe):
         assert self.spin_until(answered, timeout_s), \
             f'the spring never answered the reference; the controller said ' \
             f'{self.controller_status[-2:]} (message, references received)'
-        return min(s for s, v in self.spring if s > after_ns and abs(v) > 1.0) * 1e-9
+        return min(s for s, v in self.spring if s > after_ns and abs(v) > level_nm) * 1e-9
 
     def settle_tracking(self, sim_s: float = 2.0, timeout_s: float = 150.0) -> float:
         """Let the loop track ``sim_s`` from its response's start; returns the start (s)."""
         assert self.spin_until(lambda: self.reference_start_ns >= 0, timeout_s), \
             'no /clock from the bench'
-        start_s = self.first_answer_s(-1, timeout_s)
+        start_s = self.first_answer_s(-1, timeout_s=timeout_s)
         assert self.spin_until(lambda: self.sim_time_s >= start_s + sim_s, timeout_s), \
             f'lockstep stalled at {self.sim_time_s:.3f} s'
         return start_s
@@ -120,10 +121,11 @@ def assert_resumes(probe: ResetProbe, reset_ns: int) -> None:
     A freshly started controller may still miss its first answers on a loaded machine:
     the driver then holds the cut output until the first command, and from there on
     stays enabled (a missed period holds the last output, it does not cut). Tracking is
-    judged from the spring's first answer after the reset: a restarted controller holds
-    0 N·m until it has discovered the reference's publisher.
+    judged from the spring's first answer after the reset (past half the target: a cut
+    output can leave a few N·m in the spring): a restarted controller holds 0 N·m until
+    it has discovered the reference's publisher.
     """
-    answer_s = probe.first_answer_s(reset_ns)
+    answer_s = probe.first_answer_s(reset_ns, TRACK_NM / 2)
     probe.settle(max(answer_s + 1.5 - probe.sim_time_s, 0.0))
     enabled = probe.enabled_after(reset_ns)
     assert enabled.size and enabled.max() == 1.0, 'motion never resumed after the reset'
