@@ -11,11 +11,13 @@
   publisher 0.0-2.8 s after its node was created (8 starts) with the default, and
   0.0-0.25 s with this setting.
 
-  Reliable writers' heartbeat every 50 ms, not 3 s: a writer repairs a lost sample only
+  Reliable writers' heartbeat every 0.5 s, not 3 s: a writer repairs a lost sample only
   when its reader answers the writer's next heartbeat. A sample dropped on a full
   shared-memory queue of a busy reader (the recorder takes ~15 topics at the control
   rate) then arrives up to 3 s late, and a sparse topic (the experiment events) has no
-  later sample to reveal the loss sooner.
+  later sample to reveal the loss sooner. 50 ms was tried and costs the 1 kHz realtime
+  loop (every heartbeat wakes the reader): bench_graph.py, 10 s, load 3.1-3.4, answered
+  in time 1.6 % and 7.2 % against 33 % without the profile and 35 % with 0.5 s.
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
@@ -35,7 +37,7 @@
       <times>
         <heartbeatPeriod>
           <sec>0</sec>
-          <nanosec>50000000</nanosec>
+          <nanosec>500000000</nanosec>
         </heartbeatPeriod>
       </times>
     </data_writer>

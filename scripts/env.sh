@@ -104,7 +104,7 @@ _sea_env_main() {
   export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
   export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
   # The bench's Fast DDS defaults (config/fastdds_profile.xml: reliable writers repair
-  # a lost sample within 50 ms, not 3 s); a profile of the user's own wins.
+  # a lost sample within 0.5 s, not 3 s; participants announce every 0.25 s); a profile of the user's own wins.
   export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$root/config/fastdds_profile.xml}"
   # Numba's compiled-kernel cache lives in the build tree, shared by all runs.
   export NUMBA_CACHE_DIR="${NUMBA_CACHE_DIR:-$root/build/.numba_cache}"
