@@ -158,7 +158,7 @@ class TorqueControllerNode(Node):
         message = 'command saturated' if st.saturated else 'running'
         if self._updates == 0:
             level, message = 'WARN', 'no feedback received yet'
-        elif self._references_received == 0:
+        elif self.enabled and self._references_received == 0:
             # e.g. restarted while the reference source has not discovered it yet: the
             # loop holds 0 N·m until the first reference arrives
             level, message = 'WARN', 'no reference received yet: holding 0 N·m'
