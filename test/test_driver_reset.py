@@ -29,6 +29,7 @@ from sea_msgs_py.node import CONTROL_QOS
 
 LIMIT_NM = 25.0
 WATCHDOG_PERIODS = 20
+IN_FLIGHT = 3  # commands a killed controller may have delivered to some readers only
 TRACK_NM = 10.0
 
 
@@ -187,13 +188,15 @@ def test_spring_limit_and_watchdog_faults_reset_through_the_service(graph, probe
     assert not refused.success and 'no valid motor command' in refused.message
     probe.settle(0.5)  # the plant runs on (answered at once, cut): still refused
     assert not probe.reset().success
-    # counted on the bench's own stamps, from the dead controller's last command to the
-    # first cut answer: the driver holds the output for ``watchdog_periods`` missing
-    # answers and cuts the next sample (sooner if a last command came too late)
+    # counted on the bench's own stamps, from the dead controller's last command this
+    # probe received to the first cut answer: the driver holds the output for
+    # ``watchdog_periods`` missing answers and cuts the next sample (sooner if a last
+    # command came too late). A SIGKILL can land between the writer's deliveries: the
+    # driver may have received up to IN_FLIGHT commands more than this probe.
     last_command_ns = max(probe.commands)
     first_cut_ns = min(s for s, _, e in probe.raw_cmd if s > last_command_ns and e == 0.0)
     periods = round((first_cut_ns - last_command_ns) / 1e6)
-    assert 1 <= periods <= WATCHDOG_PERIODS + 1, periods
+    assert 1 <= periods <= WATCHDOG_PERIODS + 1 + IN_FLIGHT, periods
     print(f'watchdog: output cut {periods} periods after the last command')
     graph.start_bench('torque_controller', ros_args(params_file=files['torque_controller']))
     assert probe.spin_until(lambda: probe.reset().success, timeout_s=60), \
