@@ -124,6 +124,11 @@ class RecorderNode(Node):
         # CRC-32 of the newest text per latched topic: the heartbeat tells the sequencer
         # which configuration the bag holds before it starts the plan
         self.latched_crc: dict[str, int] = {}
+        # received, written at the next heartbeat: the bench runs a few periods ahead of
+        # the sequencer, so samples stamped past a run's end can arrive just before the
+        # run_end event; held here, they are dropped with the rest (what a kill loses is
+        # still bounded by the heartbeat period: unflushed data was lost before as well)
+        self._pending: list[tuple[str, int, int | None, bytes]] = []
         deep = QoSProfile(depth=contract.QOS_DEPTH_RECORDER)  # reliable, volatile
         for topic, msg_type in RECORDED.items():
             self.create_subscription(msg_type, topic, self._writer(topic), deep, raw=True)
@@ -147,6 +152,7 @@ class RecorderNode(Node):
         latched = topic in LATCHED
         latest = self.latest_stamp_ns
         last_wall = self.last_wall
+        pending = self._pending
 
         def callback(data: bytes) -> None:
             if recorder.closed:
@@ -161,16 +167,31 @@ class RecorderNode(Node):
             if self.end is not None and stamp_ns > self.end[2]:
                 self.dropped_after_end += 1  # past the end of the run: not part of it
                 return
-            recorder.write_cdr(topic, now_ns, data)
+            pending.append((topic, now_ns, stamp_ns if stamped else None, data))
             self.written += 1
             if latched:
                 self.latched_crc[topic] = text_crc(decode_string((data,)).texts[0])
         return callback
 
+    def _write_pending(self) -> None:
+        """Write what was received since the last heartbeat (nothing past a known end)."""
+        pending, self._pending[:] = list(self._pending), []
+        end = self.end[2] if self.end is not None else None
+        write = self.recorder.write_cdr
+        for topic, now_ns, stamp_ns, data in pending:
+            if end is not None and stamp_ns is not None and stamp_ns > end:
+                self.dropped_after_end += 1
+                self.written -= 1
+                continue
+            write(topic, now_ns, data)
+
     def _beat(self) -> None:
-        """Flush (bounds the data a kill loses) and tell the sequencer we are alive."""
+        """Write and flush (bounds the data a kill loses); tell the sequencer we are alive."""
         self._supervise()
-        if self.done or not self.ready:
+        if self.done:
+            return
+        self._write_pending()
+        if not self.ready:
             return
         self.recorder.flush()
         beat = {'heartbeat': True, 'written': self.written,
@@ -232,6 +253,7 @@ class RecorderNode(Node):
         self.done = True
         if not self.recorder.closed:
             started = time.monotonic()
+            self._write_pending()
             self.recorder.close(status, reason, stamp_ns=stamp_ns)
             after = f'{started - self.end_wall:.2f} s after run_end, ' if self.end else ''
             self.get_logger().info(
