@@ -198,6 +198,11 @@ def test_spring_limit_and_watchdog_faults_reset_through_the_service(graph, probe
     periods = round((first_cut_ns - last_command_ns) / 1e6)
     assert 1 <= periods <= WATCHDOG_PERIODS + 1 + IN_FLIGHT, periods
     print(f'watchdog: output cut {periods} periods after the last command')
+    # cut, the spring and the actuator ring on (seen: -18 N·m a second after the cut); a
+    # fresh controller stepping to 10 N·m from there peaked at 16-21 N·m and once tripped
+    # this bench's lowered 25 N·m limit, against about 14 N·m from rest: restart it at rest
+    assert probe.spin_until(lambda: len(probe.spring) > 50 and max(
+        abs(v) for _, v in probe.spring[-50:]) < 2.0, 60), 'the spring never came to rest'
     graph.start_bench('torque_controller', ros_args(params_file=files['torque_controller']))
     assert probe.spin_until(lambda: probe.reset().success, timeout_s=60), \
         'reset never succeeded after the controller came back'
