@@ -128,7 +128,7 @@ class RecorderNode(Node):
         # the sequencer, so samples stamped past a run's end can arrive just before the
         # run_end event; held here, they are dropped with the rest (what a kill loses is
         # still bounded by the heartbeat period: unflushed data was lost before as well)
-        self._pending: list[tuple[str, int, int | None, bytes]] = []
+        self._pending: list[tuple[str, int, int, bytes]] = []
         deep = QoSProfile(depth=contract.QOS_DEPTH_RECORDER)  # reliable, volatile
         for topic, msg_type in RECORDED.items():
             self.create_subscription(msg_type, topic, self._writer(topic), deep, raw=True)
@@ -164,11 +164,7 @@ class RecorderNode(Node):
             if stamped:  # header.stamp follows the 4-byte CDR encapsulation
                 sec, nsec = _STAMP.unpack_from(data, 4)
                 stamp_ns = latest[topic] = sec * 1_000_000_000 + nsec
-            if self.end is not None and stamp_ns > self.end[2]:
-                self.dropped_after_end += 1  # past the end of the run: not part of it
-                return
-            pending.append((topic, now_ns, stamp_ns if stamped else None, data))
-            self.written += 1
+            pending.append((topic, now_ns, stamp_ns, data))
             if latched:
                 self.latched_crc[topic] = text_crc(decode_string((data,)).texts[0])
         return callback
@@ -179,11 +175,11 @@ class RecorderNode(Node):
         end = self.end[2] if self.end is not None else None
         write = self.recorder.write_cdr
         for topic, now_ns, stamp_ns, data in pending:
-            if end is not None and stamp_ns is not None and stamp_ns > end:
-                self.dropped_after_end += 1
-                self.written -= 1
+            if end is not None and stamp_ns > end:
+                self.dropped_after_end += 1  # past the end of the run: not part of it
                 continue
             write(topic, now_ns, data)
+            self.written += 1
 
     def _beat(self) -> None:
         """Write and flush (bounds the data a kill loses); tell the sequencer we are alive."""
