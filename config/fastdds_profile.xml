@@ -18,6 +18,13 @@
   later sample to reveal the loss sooner. 50 ms was tried and costs the 1 kHz realtime
   loop (every heartbeat wakes the reader): bench_graph.py, 10 s, load 3.1-3.4, answered
   in time 1.6 % and 7.2 % against 33 % without the profile and 35 % with 0.5 s.
+
+  The participant's asynchronous sender thread (dds.asyn.*) under normal scheduling,
+  even in a process started under SCHED_FIFO (the realtime bench: every other thread
+  inherits the policy). Under SCHED_FIFO this thread was seen spinning at 94 % of a
+  core in both plant_sim and hw_driver after a run aborted, for 14 minutes, which left
+  the rest of a two-core machine 5 % of the CPU (the kernel's realtime throttle); the
+  same failure is reported upstream for Fast DDS in realtime processes.
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>
@@ -31,6 +38,10 @@
             </leaseAnnouncement>
           </discovery_config>
         </builtin>
+        <builtin_controllers_sender_thread>
+          <scheduling_policy>0</scheduling_policy>
+          <priority>0</priority>
+        </builtin_controllers_sender_thread>
       </rtps>
     </participant>
     <data_writer profile_name="sea_bench_writer" is_default_profile="true">

@@ -9,6 +9,7 @@ running tests).
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
@@ -174,3 +175,42 @@ def test_it_selects_the_bench_dds_profile_which_fast_dds_accepts(tmp_path):
                                       ROS_DOMAIN_ID=os.environ.get('ROS_DOMAIN_ID', '0')))
         assert run.returncode == 0, run.stderr
         assert ('XMLPARSER' in run.stdout + run.stderr) is errors, run.stdout + run.stderr
+
+
+_THREAD_POLICIES = (
+    'import json, os, time, rclpy; from std_msgs.msg import String; rclpy.init(); '
+    'n = rclpy.create_node("policy_check"); p = n.create_publisher(String, "/x", 1); '
+    'p.publish(String(data="x")); time.sleep(0.2); pid = os.getpid(); '
+    'print(json.dumps({open(f"/proc/{pid}/task/{t}/comm").read().strip(): '
+    'os.sched_getscheduler(int(t)) for t in os.listdir(f"/proc/{pid}/task")})); '
+    'n.destroy_node(); rclpy.shutdown()')
+
+
+def _fifo() -> None:
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+
+
+def test_the_profile_keeps_the_dds_sender_thread_out_of_sched_fifo(tmp_path):
+    """A realtime bench starts its nodes under SCHED_FIFO and every thread inherits it,
+    except Fast DDS's asynchronous sender (``dds.asyn.*``), which the profile keeps
+    under normal scheduling: under SCHED_FIFO it was seen spinning at 94 % of a core
+    for minutes after an aborted run, leaving the machine 5 % of its CPU."""
+    profile = ROOT / 'config' / 'fastdds_profile.xml'
+    policies = {}
+    for path in (profile, None):
+        env = {k: v for k, v in os.environ.items() if k != 'FASTRTPS_DEFAULT_PROFILES_FILE'}
+        if path is not None:
+            env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(path)
+        try:
+            run = subprocess.run([sys.executable, '-c', _THREAD_POLICIES], capture_output=True,
+                                 text=True, timeout=60, env=env, preexec_fn=_fifo)
+        except subprocess.SubprocessError as exc:
+            pytest.skip(f'SCHED_FIFO not allowed here ({exc})')
+        assert run.returncode == 0, run.stderr
+        policies[path] = json.loads(run.stdout.strip().splitlines()[-1])
+    sender = [name for name in policies[profile] if name.startswith('dds.asyn')]
+    assert sender, policies[profile]
+    assert all(policies[profile][name] == os.SCHED_OTHER for name in sender), policies
+    assert policies[profile]['python'] == os.SCHED_FIFO  # the node's own threads keep it
+    # without the profile the sender inherits SCHED_FIFO (the check can fail)
+    assert all(policies[None][name] == os.SCHED_FIFO for name in sender), policies
