@@ -30,6 +30,7 @@ refuses, with the schema's reason.
 
 from __future__ import annotations
 
+import gc
 import inspect
 import json
 import math
@@ -470,6 +471,19 @@ def make_executor() -> rclpy.executors.Executor:
     return rclpy.executors.SingleThreadedExecutor()
 
 
+def freeze_heap() -> None:
+    """Collect once, then exempt every object alive now from later collections.
+
+    A node process holds about 99 000 objects once rclpy, numpy and numba are
+    imported; a full collection of them took 26 ms, longer than the driver's 20 ms
+    command watchdog, and Python starts one on its own whenever enough objects have
+    survived.  After ``gc.freeze`` a full collection covers only what was allocated
+    since (``docs/real-bench.md``), and that is still collected.
+    """
+    gc.collect()
+    gc.freeze()
+
+
 def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = None) -> int:
     """Init rclpy, build the nodes, spin them in one executor until shutdown.
 
@@ -490,6 +504,7 @@ def run_nodes(factories: Sequence[Callable[[], Node]], args: list[str] | None = 
             return 2
         for node in nodes:
             executor.add_node(node)
+        freeze_heap()
         executor.spin()
     except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
         pass
@@ -542,6 +557,7 @@ def run_node_own_signals(factory: Callable[[], Node],
             return 2
         executor = make_executor()
         executor.add_node(node)
+        freeze_heap()
         return body(node, executor, stop)
     finally:
         if node is not None:
