@@ -98,6 +98,8 @@ def test_run_experiment_refuses_unknown_experiment(tmp_path):
     (['--domain-id', '-3'], ['--domain-id']),
     (['--profile', 'no_such_profile'], ['no_such_profile']),
     (['no_such_experiment'], ['no_such_experiment']),
+    (['--rt-priority', '40'], ['--rt-priority', 'lockstep']),
+    (['--realtime', '--rt-priority', '120'], ['--rt-priority', '1-99']),
 ])
 def test_bench_run_refuses_bad_options(args, words, tmp_path):
     proc = _run('sea_bench', 'bench_run', ['--bag-dir', str(tmp_path / 'bags'),

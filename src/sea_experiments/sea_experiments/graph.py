@@ -110,6 +110,12 @@ class NodeProcess:
             return False
 
 
+REALTIME_PRIORITY = 40
+"""SCHED_FIFO priority of the bench's nodes in a realtime run (``docs/real-bench.md``):
+above every normally scheduled process, below the interrupt threads of a PREEMPT_RT
+kernel (50), so the DAQ's and the network's interrupts still get through."""
+
+
 def _try_fifo(priority: int) -> None:
     """In a child before exec: SCHED_FIFO at ``priority`` if the OS allows it."""
     try:

@@ -25,7 +25,13 @@ from sea_bag.run_metadata import STATUS_COMPLETED
 from sea_experiments import bench
 from sea_experiments.cli import catalogue
 from sea_experiments.experiments import build_plan
-from sea_experiments.graph import ExecutableNotFoundError, Graph, isolated_env, ros_args
+from sea_experiments.graph import (
+    REALTIME_PRIORITY,
+    ExecutableNotFoundError,
+    Graph,
+    isolated_env,
+    ros_args,
+)
 from sea_experiments.launch_bench import start_simulated_bench
 from sea_msgs_py.cli import ArgumentParser, CliError, fail, parse_assignments
 
@@ -80,14 +86,22 @@ def build_parser() -> argparse.ArgumentParser:
                         'rate, see docs/real-bench.md), instead of lockstep')
     parser.add_argument('--composite', action='store_true',
                         help="the bench's three nodes in one process (bench_nodes)")
-    parser.add_argument('--rt-priority', type=int, default=0, metavar='N',
-                        help='SCHED_FIFO priority of the bench nodes where the OS allows '
-                        'it (0: normal scheduling)')
+    parser.add_argument('--rt-priority', type=int, default=None, metavar='N',
+                        help='with --realtime: SCHED_FIFO priority 1-99 of the bench nodes '
+                        f'where the OS allows it (default {REALTIME_PRIORITY}; 0: normal '
+                        'scheduling). Not for lockstep, whose graph never sleeps')
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.rt_priority is not None and not 0 <= args.rt_priority <= 99:
+        return fail(f'--rt-priority {args.rt_priority}: 0 (normal scheduling) or 1-99')
+    if args.rt_priority and not args.realtime:
+        return fail('--rt-priority is for --realtime: a lockstep graph never sleeps, and under '
+                    'SCHED_FIFO it would hold the CPU')
+    rt_priority = (REALTIME_PRIORITY if args.rt_priority is None else args.rt_priority
+                   ) if args.realtime else 0
     try:
         params = parse_assignments(args.set, '--set') if args.set else dict(
             DEFAULT_PARAMS.get(args.experiment, {}))
@@ -104,10 +118,15 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with graph:
             clock_mode = 'realtime' if args.realtime else 'lockstep'
-            graph.rt_priority = args.rt_priority
+            graph.rt_priority = rt_priority
             start_simulated_bench(graph, plant, clock_mode=clock_mode,
                                   composite=args.composite, armed=not args.realtime)
             graph.rt_priority = 0  # the sequencer and its recorder: below the loop
+            if rt_priority:
+                fifo = [name for name, node in graph.nodes.items() if node.realtime()]
+                where = ', '.join(fifo) or ('refused by the OS (no CAP_SYS_NICE or rtprio '
+                                            'limit): normal scheduling')
+                print(f'bench_run: SCHED_FIFO {rt_priority}: {where}', flush=True)
             seq = graph.start_bench('sequencer', ros_args(bench.sequencer_parameters(
                 plan.name, params, clock_mode=clock_mode, bag_dir=args.bag_dir)))
             shown = 0
