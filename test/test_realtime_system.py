@@ -22,13 +22,12 @@ from __future__ import annotations
 import json
 
 import numpy as np
-import pytest
 
 from sea_bag.reader import read_bag
 from sea_bag.run_metadata import STATUS_COMPLETED, RunMetadata
 from sea_experiments import bench
 from sea_experiments.experiments import build_plan
-from sea_experiments.graph import ros_args
+from sea_experiments.graph import REALTIME_PRIORITY, ros_args
 from sea_experiments.launch_bench import start_simulated_bench
 from sea_msgs_py import contract
 
@@ -39,16 +38,10 @@ PARAMS = {'n_sines': 2, 'f_min_hz': 2.0, 'n_cycles': 8, 'settling_s': 0.5,
           'rest_s': 0.2, 'settle_s': 0.5}
 
 
-# Not met yet (issue 9): on a loaded 2-core machine plant_sim delivered 1802 of the
-# plan's 3100 samples (load 8) and the one-process bench's executor thread saturates a
-# core; docs/real-bench.md has the measured per-node costs.  The test stays in the
-# suite as the target, reported as XFAIL until it passes (then XPASS shows it).
-@pytest.mark.xfail(reason='realtime 250 Hz target not yet met on a loaded 2-core machine '
-                   '(docs/real-bench.md)', strict=False)
 def test_realtime_run_at_250_hz_answers_in_time_and_analyses(graph, tmp_path):
     plan = build_plan(EXPERIMENT, PARAMS)
     assert 8.0 <= plan.duration_s <= 14.0, plan.duration_s
-    graph.rt_priority = 40
+    graph.rt_priority = REALTIME_PRIORITY
     start_simulated_bench(graph, bench.bench_plant('thesis_sim', plan), clock_mode='realtime',
                           control_rate_hz=RATE_HZ, armed=False, composite=True)
     graph.rt_priority = 0  # the sequencer and its recorder: normal scheduling, below the loop
@@ -79,6 +72,7 @@ def test_realtime_run_at_250_hz_answers_in_time_and_analyses(graph, tmp_path):
     on_time = set(commands.stamp_ns[delay == 0].tolist())
     answered_in_time = sum(1 for s in in_plan.tolist() if s in on_time)
     share = answered_in_time / in_plan.size
+    print(f'{100 * share:.2f} % of {in_plan.size} plan samples answered in time')
     assert share >= 0.99, f'{100 * share:.2f} % of {in_plan.size} samples answered in time'
 
     from sea_analysis.playback.options import AnalysisOptions
