@@ -19,8 +19,10 @@ Measured in one run, on this machine, with whatever else it is doing:
   (``events``: EventsExecutor in every node; ``single``: rclpy's
   SingleThreadedExecutor instead of the default ``LeanExecutor``; ``no_truth``:
   ``publish_truth:=false``; ``composite``: the three bench nodes in one process;
-  ``fifo``: the plant's sampling thread at SCHED_FIFO 50; ``pinned``: plant pinned to
-  CPU 1, the rest on CPU 0), for ``--lever-duration-s`` each.
+  ``pinned``: plant pinned to CPU 1, the rest on CPU 0; ``normal_sched``: no
+  SCHED_FIFO; ``no_record``: no recorder; ``sync_pub``: Fast DDS's synchronous
+  publication, no sender thread), for ``--lever-duration-s`` each; ``a+b`` joins
+  levers.  SCHED_FIFO is never applied to lockstep, whose graph never sleeps.
 
 The machine's load average is printed first: on a shared machine the figures are
 noisy.  The headline (realtime samples/s, in-time share, latency p99, lockstep
@@ -54,7 +56,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from sea_experiments import bench
-from sea_experiments.graph import Graph, isolated_env, ros_args
+from sea_experiments.graph import REALTIME_PRIORITY, Graph, isolated_env, ros_args
 from sea_experiments.launch_bench import start_simulated_bench
 from sea_msgs_py import contract, messages
 from sea_msgs_py.node import CONTROL_QOS, DIAGNOSTICS_QOS, EVENTS_QOS
@@ -65,10 +67,12 @@ LEVERS = {
     'single': {'env': {'SEA_EXECUTOR': 'single'}},
     'no_truth': {'plant_node': {'publish_truth': False}},
     'composite': {'composite': True},
-    'fifo': {'plant_node': {'realtime_priority': 50}},
     'pinned': {'plant_node': {'cpu': 1}},
-    'fifo_all': {'rt_priority': 50},
+    'normal_sched': {'rt_priority': 0},
+    'no_record': {'record': False},
+    'sync_pub': {'env': {'RMW_FASTRTPS_PUBLICATION_MODE': 'SYNCHRONOUS'}},
 }
+"""One change each; ``a+b`` on the command line applies several at once."""
 FLOOR_TOPICS = ('/bench_floor/a', '/bench_floor/b', '/bench_floor/c', '/bench_floor/d')
 
 
@@ -114,20 +118,31 @@ class Variant:
     env: dict[str, str] = field(default_factory=dict)
     plant_node: dict[str, Any] = field(default_factory=dict)
     composite: bool = False
-    rt_priority: int = 0
+    rt_priority: int = REALTIME_PRIORITY
+    """SCHED_FIFO priority of the bench's nodes on the wall clock, as ``bench_run
+    --realtime`` starts them (where the OS allows it; 0: normal scheduling)."""
+    record: bool = True
 
     @classmethod
     def lever(cls, name: str) -> Variant:
-        spec = LEVERS[name]
-        return cls(name, dict(spec.get('env', {})), dict(spec.get('plant_node', {})),
-                   bool(spec.get('composite', False)), int(spec.get('rt_priority', 0)))
+        """The variant of lever ``name``, or of ``a+b+...``: all of them at once."""
+        variant = cls(name)
+        for part in name.split('+'):
+            spec = LEVERS[part]
+            variant.env.update(spec.get('env', {}))
+            variant.plant_node.update(spec.get('plant_node', {}))
+            variant.composite |= bool(spec.get('composite', False))
+            variant.rt_priority = int(spec.get('rt_priority', variant.rt_priority))
+            variant.record &= bool(spec.get('record', True))
+        return variant
 
 
 def _start(graph: Graph, variant: Variant, clock_mode: str, rate_hz: float,
            experiment: str, duration_s: float, record: bool, bag_dir: Path):
     plant = bench.bench_plant('thesis_sim')
     graph.env.update(variant.env)
-    graph.rt_priority = variant.rt_priority
+    # SCHED_FIFO only on the wall clock: a lockstep graph never sleeps and would hold the CPU
+    graph.rt_priority = variant.rt_priority if clock_mode == 'realtime' else 0
     pinned = 'cpu' in variant.plant_node
     start_simulated_bench(graph, plant, clock_mode=clock_mode, control_rate_hz=rate_hz,
                           plant_node=variant.plant_node, composite=variant.composite,
@@ -136,8 +151,7 @@ def _start(graph: Graph, variant: Variant, clock_mode: str, rate_hz: float,
         for name, node in graph.nodes.items():
             if name != 'plant_sim':
                 os.sched_setaffinity(node.process.pid, {0})
-    if graph.rt_priority:  # the sequencer (and its recorder) below the loop
-        graph.rt_priority = max(1, graph.rt_priority - 20)
+    graph.rt_priority = 0  # the sequencer and its recorder: normal scheduling, as bench_run
     return graph.start_bench('sequencer', ros_args({
         'experiment': experiment, 'use_sim_time': clock_mode == 'lockstep',
         'control_rate_hz': float(rate_hz), 'duration_s': float(duration_s),
@@ -168,12 +182,13 @@ def _number(values: Mapping[str, str], key: str) -> float:
 
 def run_realtime(variant: Variant, rate_hz: float, duration_s: float,
                  experiment: str, work: Path) -> dict[str, float]:
-    """Realtime under the sequencer (with its recorder) for ``duration_s`` of plan."""
+    """Realtime under the sequencer (with its recorder unless the variant has none) for
+    ``duration_s`` of plan."""
     with Graph(log_dir=work / f'rt_{variant.name}', env=isolated_env()) as graph:
         os.environ['ROS_DOMAIN_ID'] = graph.env['ROS_DOMAIN_ID']
         watcher = _restart_watcher()
-        seq = _start(graph, variant, 'realtime', rate_hz, experiment, duration_s, True,
-                     work / 'bags')
+        seq = _start(graph, variant, 'realtime', rate_hz, experiment, duration_s,
+                     variant.record, work / 'bags')
         t0 = time.monotonic()
         # from the plant's first sampling report on (discovery and start-up not counted)
         watcher.spin_for(30.0, until=lambda: 'samples' in watcher.status.get(
@@ -352,6 +367,14 @@ def _show_realtime(name: str, r: Mapping[str, Any]) -> None:
           f"({r['status']})", flush=True)
 
 
+def _lever_name(text: str) -> str:
+    unknown = [part for part in text.split('+') if part not in LEVERS]
+    if unknown:
+        raise argparse.ArgumentTypeError(
+            f"unknown lever {', '.join(map(repr, unknown))} (one of {', '.join(sorted(LEVERS))})")
+    return text
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--role', choices=('relay', 'echo'), help=argparse.SUPPRESS)
@@ -362,7 +385,9 @@ def main(argv: list[str] | None = None) -> int:
                         help='simulated seconds of each lockstep run (default 5)')
     parser.add_argument('--floor-s', type=float, default=10.0)
     parser.add_argument('--experiment', default=EXPERIMENT)
-    parser.add_argument('--levers', nargs='*', default=[], choices=sorted(LEVERS))
+    parser.add_argument('--levers', nargs='*', default=[], type=_lever_name,
+                        help=f"levers to compare, each alone or joined by '+' "
+                             f"({', '.join(sorted(LEVERS))})")
     parser.add_argument('--lever-duration-s', type=float, default=20.0)
     parser.add_argument('--json', type=Path, help='also write the figures here')
     parser.add_argument('--keep', type=Path, help='keep the node logs and bags here')
@@ -399,9 +424,14 @@ def main(argv: list[str] | None = None) -> int:
                              args.experiment, work)
             _show_realtime(name, r)
             out['realtime'][name] = r
-            rate = run_lockstep(variant, args.lockstep_s, True, args.experiment, work)
-            print(f'lockstep {name:10s} with recorder  {rate:8.1f} cycles/s', flush=True)
-            out['lockstep'][f'{name}_rec'] = rate
+            if not (variant.env or variant.plant_node or variant.composite
+                    or not variant.record):
+                continue  # lockstep has no SCHED_FIFO: the baseline's figure
+            rate = run_lockstep(variant, args.lockstep_s, variant.record, args.experiment,
+                                work)
+            label = 'with recorder' if variant.record else 'no recorder'
+            print(f'lockstep {name:10s} {label:14s} {rate:8.1f} cycles/s', flush=True)
+            out['lockstep'][f"{name}_{'rec' if variant.record else 'norec'}"] = rate
         _shutdown_watcher()
     if args.json:
         args.json.write_text(json.dumps(out, indent=1, default=str))
