@@ -82,3 +82,29 @@ def test_messages_timers_services_and_late_entities(nodes):
     t0 = time.monotonic()
     _spin_until(executor, lambda: time.monotonic() - t0 > 0.5)
     assert len(ticks) - first >= 10
+
+
+def test_a_qos_event_reaches_its_handler():
+    """The QoS-event handlers stay out of the hot wait; their own pass still serves them:
+    a reliable subscription to a best-effort publisher gets its incompatible-QoS event."""
+    from rclpy.event_handler import SubscriptionEventCallbacks
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    rclpy.init()
+    try:
+        node = Node('lean_executor_events')
+        executor = LeanExecutor(generic_period_s=0.05)
+        executor.add_node(node)
+        events = []
+        node.create_subscription(
+            Int64, '/lean_executor/qos', lambda m: None,
+            QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE),
+            event_callbacks=SubscriptionEventCallbacks(incompatible_qos=events.append))
+        node.create_publisher(Int64, '/lean_executor/qos',
+                              QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+        assert _spin_until(executor, lambda: events, timeout_s=10.0)
+        assert events[0].total_count >= 1
+        executor.shutdown()
+        node.destroy_node()
+    finally:
+        rclpy.shutdown()
