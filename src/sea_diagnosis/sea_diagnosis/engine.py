@@ -33,6 +33,14 @@ YAML plus overrides) and returns a :class:`Diagnosis`:
    With ``components_first`` (a model of another design), a first selection over the
    component sizes (pump and vane displacement, spring stiffness) runs before the
    effects are sought on top of it.
+   **Drop-one check** of the final set: every named term must still earn its place
+   given the others, as a forward step would (``min_step_gain`` of the gap of the final
+   model without it: held-out, or training when the held-out runs show no significant
+   gap without it, and ``ΔBIC >= bic_threshold`` between the model without it and the
+   final one).  A pair is accepted on its joint gain, and a term refitted beside later
+   ones can lose its work to them; such a term is dropped (the weakest first, the rest
+   refitted, the check repeated), and the summary names it.  What it had taken is left
+   to the verdict as residual.
 5. **Verdict.**  ``no_significant_gap`` (the nominal model reproduces every run within
    ``gap_tol``: nothing searched).  Against a model with a known *floor*
    (:mod:`.floor`: the residual the calibrated model leaves on healthy held-out runs,
@@ -101,7 +109,7 @@ from .runner import simulate
 
 __all__ = ['AMBIGUOUS', 'EXPLAINED', 'NO_CHANGE', 'NO_GAP', 'PARTIAL', 'UNEXPLAINED',
            'CandidateFit', 'floor_verdict', 'Diagnosis', 'DiagnosisOptions', 'diagnose',
-           'split_runs']
+           'drop_one_check', 'split_runs']
 
 SIGNALS = [c[0] for c in CHAIN]
 COMPONENT_STAGE = cand_lib.COMPONENTS + ('spring_stiffness',)
@@ -276,6 +284,7 @@ class Diagnosis:
     ambiguity: list[dict] = field(default_factory=list)
     calibration: dict | None = None
     floor: dict | None = None
+    drop_one: list[dict] = field(default_factory=list)
 
     def selected_names(self) -> list[str]:
         return [s['name'] for s in self.selected]
@@ -295,6 +304,7 @@ class Diagnosis:
             'residual': self.residual, 'wall_s': self.wall_s,
             'ambiguity': self.ambiguity, 'calibration': self.calibration,
             'floor': self.floor, 'gaps_apart': self.gaps_apart(),
+            'drop_one': self.drop_one,
         }
 
     def gaps_apart(self) -> dict:
@@ -401,6 +411,19 @@ class _Context:
         self.n_eff: list[float] = [1.0] * len(runs)
         self._nominal_sims: dict[tuple, dict] = {}
         self._recent: OrderedDict[tuple, dict] = OrderedDict()
+
+    def anchor_nominal(self) -> Evaluation:
+        """Anchor every run's comparison on the nominal model, set the effective sample
+        counts (of the nominal residual) and return the nominal evaluation."""
+        nom_model = Model(self.nominal)
+        all_idx = list(range(len(self.runs)))
+        for i in all_idx:
+            self.refs[i].anchor(self.simulate(i, nom_model))
+        nominal_eval = self.evaluate(nom_model, all_idx, with_n_eff=True)
+        for i in all_idx:
+            comp = nominal_eval.comparisons[self.runs[i].label]
+            self.n_eff[i] = float(np.median([comp.gaps[s].n_eff for s in OBJECTIVE_WEIGHTS]))
+        return nominal_eval
 
     def simulate(self, i: int, model: Model) -> dict[str, np.ndarray]:
         """Signals of run ``i`` on ``model``: nominal ones kept, the last 32 others too."""
@@ -707,12 +730,7 @@ def diagnose(runs: Sequence[BenchRun], model: str | Path | PlantParams, *,
     # ---- nominal
     nom_model = Model(nominal)
     all_idx = list(range(len(runs)))
-    for i in all_idx:
-        ctx.refs[i].anchor(ctx.simulate(i, nom_model))
-    nominal_eval = ctx.evaluate(nom_model, all_idx, with_n_eff=True)
-    for i in all_idx:
-        comp = nominal_eval.comparisons[runs[i].label]
-        ctx.n_eff[i] = float(np.median([comp.gaps[s].n_eff for s in OBJECTIVE_WEIGHTS]))
+    nominal_eval = ctx.anchor_nominal()
     nominal_locs = [locate_run(runs[i], ctx.refs[i], ctx.simulate(i, nom_model), opts.gap_tol,
                                {f'input->{PRIMARY}': ctx.bench_lines[i]}) for i in all_idx]
     tr_lab, held_lab = ctx.labels(tr), ctx.labels(held)
@@ -792,6 +810,7 @@ def diagnose(runs: Sequence[BenchRun], model: str | Path | PlantParams, *,
         else:
             terms, ranking, steps, latest = _forward_selection(
                 pool, ctx, opts, nominal_eval, say, list(opts.candidates), [], opts.max_terms)
+        terms, drop_one = _drop_one_check(pool, ctx, opts, terms, latest, say)
         ambiguity = (_ambiguity(pool, ctx, opts, terms, ranking, say)
                      if opts.ambiguity and terms else [])
     finally:
@@ -817,12 +836,13 @@ def diagnose(runs: Sequence[BenchRun], model: str | Path | PlantParams, *,
             signals[r.label]['corrected'] = ctx.simulate(i, final_model)
     verdict, summary = _verdict(opts, nominal_eval, final_eval, held_lab, tr_lab, selected,
                                 residual, in_sample, ambiguity, floor_info)
+    summary += _dropped_text(drop_one)
     say(summary)
     return Diagnosis(verdict, summary, ranking=ranking, steps=steps, selected=selected,
                      final=final_eval, final_locations=final_locs, residual=residual,
                      gap_before=gap_before, gap_after=gap_after,
                      wall_s=time.perf_counter() - t_start, signals=signals,
-                     ambiguity=ambiguity, **base)
+                     ambiguity=ambiguity, drop_one=drop_one, **base)
 
 
 Terms = list[tuple[str, tuple[float, ...]]]
@@ -983,6 +1003,118 @@ def _pair_step(pool: _Pool, ctx: _Context, opts: DiagnosisOptions, terms: Terms,
                 best is None or removed > best[0]):
             best = (removed, first_fit[a], fit)
     return None if best is None else (best[1], best[2])
+
+
+def drop_one_figures(ctx: _Context, opts: DiagnosisOptions, terms: Terms) -> list[dict]:
+    """What each term of ``terms`` is worth given the others (the drop-one check).
+
+    For each term: the gap of the model without it (its other terms kept at their joint
+    values) against the model with all, on the held-out runs (on the training runs when
+    the held-out gap without it is within ``gap_tol``, as a forward step ranks), as the
+    share removed (:func:`_removed`), and the BIC of the model without it minus the
+    final BIC.  ``passes``: share ``>= min_step_gain`` and ``ΔBIC >= bic_threshold``.
+    """
+    held_lab, tr_lab = ctx.labels(ctx.held), ctx.labels(ctx.train)
+    all_idx = list(range(len(ctx.runs)))
+    full = ctx.evaluate(build_model(ctx.nominal, terms, ctx.cand_ctx), all_idx, lines=False)
+    bic_full = _bic(ctx, terms)
+    rows = []
+    for i, (name, values) in enumerate(terms):
+        others = list(terms[:i]) + list(terms[i + 1:])
+        without = ctx.evaluate(build_model(ctx.nominal, others, ctx.cand_ctx), all_idx,
+                               lines=False)
+        on_held = without.overall_excess_nrmse(held_lab) > opts.gap_tol
+        lab = held_lab if on_held else tr_lab
+        gain = _removed(without.excess(lab), full.excess(lab))
+        d_bic = _bic(ctx, others) - bic_full
+        rows.append({'name': name, 'values': list(values),
+                     'ranked_by': 'held-out' if on_held else 'training',
+                     'gap_removed_given_others': gain, 'delta_bic_without': d_bic,
+                     'passes': bool(gain >= opts.min_step_gain
+                                    and d_bic >= opts.bic_threshold)})
+    return rows
+
+
+def drop_one_check(runs: Sequence[BenchRun], model: str | Path | PlantParams,
+                   terms: Sequence[tuple[str, Sequence[float]]], *,
+                   train: Sequence[str] | None = None,
+                   options: DiagnosisOptions | None = None,
+                   model_overrides: Mapping[str, Any] | None = None
+                   ) -> tuple[Terms, list[dict]]:
+    """The drop-one check (module docstring, step 4) of a given set of ``terms`` (names
+    and values) on ``runs`` against ``model``: the terms kept (refitted after a drop,
+    with ``options.refit``) and the record of each check (:func:`drop_one_figures`).
+
+    The same check :func:`diagnose` applies to its final set; on its own it re-checks a
+    set of terms named elsewhere (another diagnosis, an earlier report).
+    """
+    global _CTX
+    opts = options or DiagnosisOptions()
+    runs = list(runs)
+    nominal = load_model(model, model_overrides)
+    tr, held, _ = split_runs(runs, train)
+    ctx = _Context(runs, nominal, analysis_band_hz(runs, opts.f_c_hz), tr, held, opts)
+    _CTX = ctx
+    ctx.anchor_nominal()
+    clean = [(n, tuple(float(v) for v in vals)) for n, vals in terms]
+    latest: dict[str, CandidateFit] = {}
+    pool = _Pool(opts.jobs)
+    try:
+        return _drop_one_check(pool, ctx, opts, clean, latest, opts.progress or (
+            lambda msg: None))
+    finally:
+        pool.close()
+
+
+def _drop_one_check(pool: _Pool, ctx: _Context, opts: DiagnosisOptions, terms: Terms,
+                    latest: dict[str, CandidateFit], say: Callable[[str], None]
+                    ) -> tuple[Terms, list[dict]]:
+    """The final set with every term that does not earn its place given the others
+    dropped (module docstring, step 4), and the record of each check.
+
+    The weakest failing term (least gap removed, then least ΔBIC) goes first; the rest
+    are refitted (with ``refit``) and checked again, since a term's worth changes once
+    a look-alike beside it is gone.
+    """
+    terms = list(terms)
+    record: list[dict] = []
+    while terms:
+        rows = drop_one_figures(ctx, opts, terms)
+        failing = [r for r in rows if not r['passes']]
+        entry: dict[str, Any] = {'terms': [n for n, _ in terms], 'checks': rows,
+                                 'dropped': None}
+        record.append(entry)
+        say('drop-one check: ' + '; '.join(
+            f'{r["name"]} {100 * r["gap_removed_given_others"]:.0f} % of the '
+            f'{r["ranked_by"]} gap, ΔBIC without it {r["delta_bic_without"]:+.1f}'
+            + ('' if r['passes'] else ' (fails)') for r in rows))
+        if not failing:
+            break
+        weakest = min(failing, key=lambda r: (r['gap_removed_given_others'],
+                                              r['delta_bic_without']))
+        entry['dropped'] = weakest['name']
+        say(f'drop-one check: {weakest["name"]} dropped (does not earn its place beside '
+            'the others)')
+        terms = [t for t in terms if t[0] != weakest['name']]
+        if opts.refit and terms:
+            terms = _refit(pool, terms, latest, say)
+    return terms, record
+
+
+def _dropped_text(record: Sequence[dict]) -> str:
+    """The summary's sentence on the terms the drop-one check removed ('' if none)."""
+    parts = []
+    for entry in record:
+        if entry['dropped'] is None:
+            continue
+        row = next(r for r in entry['checks'] if r['name'] == entry['dropped'])
+        parts.append(f'{row["name"]} ({100 * row["gap_removed_given_others"]:.0f} % of the '
+                     f'{row["ranked_by"]} gap given the others, ΔBIC without it '
+                     f'{row["delta_bic_without"]:+.1f})')
+    if not parts:
+        return ''
+    return (' Dropped, not earning its place beside the other terms (drop-one check): '
+            + '; '.join(parts) + '.')
 
 
 def _swap_pass(pool: _Pool, ctx: _Context, opts: DiagnosisOptions, terms: Terms,

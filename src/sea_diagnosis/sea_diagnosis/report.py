@@ -262,6 +262,13 @@ def diagnosis_markdown(dg: Diagnosis, figures: Sequence[str] = ()) -> str:
                               f'{_pct(r["held_gap_removed"])})' for r in best)
             md += [f'- step {st["step"]} on top of *{base}* (ranked by {st["ranked_by"]} '
                    f'gap): **{st["accepted"] or "nothing accepted"}**; best tried: {tried}']
+        for entry in dg.drop_one:
+            checks = '; '.join(
+                f'{r["name"]} {_pct(r["gap_removed_given_others"])} of the {r["ranked_by"]} '
+                f'gap, ΔBIC without it {r["delta_bic_without"]:+.1f}' for r in entry['checks'])
+            md += [f'- drop-one check of *{" + ".join(entry["terms"])}* (each term given the '
+                   f'others): {checks}: **' + (f'{entry["dropped"]} dropped' if entry['dropped']
+                                               else 'all kept') + '**']
         md += ['']
         if dg.selected:
             md += ['### Selected', '',
