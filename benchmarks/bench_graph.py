@@ -141,17 +141,16 @@ def _start(graph: Graph, variant: Variant, clock_mode: str, rate_hz: float,
            experiment: str, duration_s: float, record: bool, bag_dir: Path):
     plant = bench.bench_plant('thesis_sim')
     graph.env.update(variant.env)
-    # SCHED_FIFO only on the wall clock: a lockstep graph never sleeps and would hold the CPU
-    graph.rt_priority = variant.rt_priority if clock_mode == 'realtime' else 0
     pinned = 'cpu' in variant.plant_node
+    # SCHED_FIFO only on the wall clock: a lockstep graph never sleeps and would hold the CPU
     start_simulated_bench(graph, plant, clock_mode=clock_mode, control_rate_hz=rate_hz,
                           plant_node=variant.plant_node, composite=variant.composite,
-                          armed=clock_mode == 'lockstep')
+                          armed=clock_mode == 'lockstep',
+                          rt_priority=variant.rt_priority if clock_mode == 'realtime' else 0)
     if pinned:  # the rest of the bench on the other CPU
         for name, node in graph.nodes.items():
             if name != 'plant_sim':
                 os.sched_setaffinity(node.process.pid, {0})
-    graph.rt_priority = 0  # the sequencer and its recorder: normal scheduling, as bench_run
     return graph.start_bench('sequencer', ros_args({
         'experiment': experiment, 'use_sim_time': clock_mode == 'lockstep',
         'control_rate_hz': float(rate_hz), 'duration_s': float(duration_s),

@@ -41,10 +41,10 @@ PARAMS = {'n_sines': 2, 'f_min_hz': 2.0, 'n_cycles': 8, 'settling_s': 0.5,
 def test_realtime_run_at_250_hz_answers_in_time_and_analyses(graph, tmp_path):
     plan = build_plan(EXPERIMENT, PARAMS)
     assert 8.0 <= plan.duration_s <= 14.0, plan.duration_s
-    graph.rt_priority = REALTIME_PRIORITY
+    # the sequencer and its recorder start later: normal scheduling, below the loop
     start_simulated_bench(graph, bench.bench_plant('thesis_sim', plan), clock_mode='realtime',
-                          control_rate_hz=RATE_HZ, armed=False, composite=True)
-    graph.rt_priority = 0  # the sequencer and its recorder: normal scheduling, below the loop
+                          control_rate_hz=RATE_HZ, armed=False, composite=True,
+                          rt_priority=REALTIME_PRIORITY)
     seq = graph.start_bench('sequencer', ros_args({
         'experiment': EXPERIMENT, 'use_sim_time': False, 'control_rate_hz': RATE_HZ,
         'bag_dir': str(tmp_path / 'bags'), **PARAMS}))

@@ -33,7 +33,8 @@ def start_simulated_bench(graph: Graph, plant: PlantParams, *, clock_mode: str =
                           driver: Mapping[str, Any] | None = None,
                           control_rate_hz: float = contract.CONTROL_RATE_HZ_DEFAULT,
                           plant_node: Mapping[str, Any] | None = None,
-                          composite: bool = False, armed: bool = True) -> dict[str, Path]:
+                          composite: bool = False, armed: bool = True,
+                          rt_priority: int = 0) -> dict[str, Path]:
     """Start plant_sim, hw_driver and torque_controller for ``plant``.
 
     ``plant_node`` adds ``plant_sim``'s own parameters (``publish_truth``,
@@ -43,8 +44,10 @@ def start_simulated_bench(graph: Graph, plant: PlantParams, *, clock_mode: str =
     (``enabled:=false``): the driver then stays INACTIVE, output cut, until the
     sequencer enables the controller when the run starts, so nothing the start-up
     does (discovery, the recorder's subscriptions) can starve a closed realtime
-    loop into a watchdog trip before the run.  Returns the parameter files
-    written (in ``graph.log_dir``).
+    loop into a watchdog trip before the run.  ``rt_priority``: SCHED_FIFO priority
+    of these processes where the OS allows it (:attr:`Graph.rt_priority` while they
+    start; the graph's own setting, for what starts later, is restored), 0: normal
+    scheduling.  Returns the parameter files written (in ``graph.log_dir``).
     """
     if not armed:
         controller = {**(controller or {}), 'enabled': False}
@@ -53,12 +56,16 @@ def start_simulated_bench(graph: Graph, plant: PlantParams, *, clock_mode: str =
     parameters['plant_sim'].update(plant_node or {})
     files = {name: write_params_file(graph.log_dir / f'{name}.yaml', name, values)
              for name, values in parameters.items()}
-    if composite:
-        args = ['--ros-args']
-        for path in files.values():
-            args += ['--params-file', str(path)]
-        graph.start('bench_nodes', 'sea_bench', 'bench_nodes', args)
-        return files
-    for name, path in files.items():
-        graph.start_bench(name, ros_args(params_file=path))
+    outer, graph.rt_priority = graph.rt_priority, rt_priority
+    try:
+        if composite:
+            args = ['--ros-args']
+            for path in files.values():
+                args += ['--params-file', str(path)]
+            graph.start('bench_nodes', 'sea_bench', 'bench_nodes', args)
+        else:
+            for name, path in files.items():
+                graph.start_bench(name, ros_args(params_file=path))
+    finally:
+        graph.rt_priority = outer
     return files

@@ -118,10 +118,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with graph:
             clock_mode = 'realtime' if args.realtime else 'lockstep'
-            graph.rt_priority = rt_priority
+            # the sequencer and its recorder start later: normal scheduling, below the loop
             start_simulated_bench(graph, plant, clock_mode=clock_mode,
-                                  composite=args.composite, armed=not args.realtime)
-            graph.rt_priority = 0  # the sequencer and its recorder: below the loop
+                                  composite=args.composite, armed=not args.realtime,
+                                  rt_priority=rt_priority)
             if rt_priority:
                 fifo = [name for name, node in graph.nodes.items() if node.realtime()]
                 where = ', '.join(fifo) or ('refused by the OS (no CAP_SYS_NICE or rtprio '
