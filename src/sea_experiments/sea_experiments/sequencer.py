@@ -21,7 +21,11 @@ Phases (:class:`Phase`)
    messages the bag must hold is matched by it (or after
    :attr:`Timeouts.recorder_match_s`, with a warning).
 3. ``CONFIGURING``: ``CONFIGURE`` sends the plan's controller settings (open loop:
-   silences the controller) and resets a latched driver fault.  The phase ends once
+   silences the controller); ``RESET_DRIVER`` resets a latched driver fault: in open
+   loop at once, in closed loop once the controller has answered and describes the
+   settings, i.e. runs (the driver accepts a reset only while valid commands arrive,
+   and a controller restarted after a watchdog fault needs a moment to send its
+   first; reset before that, the run aborted on the refusal).  The phase ends once
    every request is answered without a refusal and, in closed loop, the controller's
    description shows the settings; that description is the controller configuration
    in force recorded with the plan start.  A reset the driver refuses (its ``success``
@@ -76,7 +80,8 @@ class Phase(enum.Enum):
 
 class Action(enum.Enum):
     START_RECORDER = 'start the recorder with metadata()'
-    CONFIGURE = "send settings() to the controller, reset the driver's fault if reset_fault"
+    CONFIGURE = 'send settings() to the controller'
+    RESET_DRIVER = "reset the driver's latched fault"
     RESTORE_CONTROLLER = 're-enable the controller the open-loop run silenced'
 
 
@@ -199,6 +204,7 @@ class Sequencer:
         self.driver_fault = ''
         self.driver_state_known = False  # a /diagnostics status of the driver came in
         self.reset_fault = False
+        self.reset_sent = False
         self.player: PlanPlayer | None = None
         self.status: str | None = None
         self.reason = ''
@@ -289,6 +295,9 @@ class Sequencer:
                                      f'{self.timeouts.recorder_match_s:g} s; starting anyway')
                 self._configure(now_s, step)
         elif self.phase is Phase.CONFIGURING:
+            if self.reset_fault and not self.reset_sent and view.answers is not None \
+                    and not view.answers and self._controller_configured():
+                self._send_reset(step)
             reset_ok = not self.reset_fault or (view.reset is not None and view.reset[0])
             if view.answers is not None and view.answers:
                 self._abort(f'controller refused the settings: {view.answers[0]}', step)
@@ -375,9 +384,14 @@ class Sequencer:
         self.phase = Phase.CONFIGURING
         self._phase_s = now_s
         self.reset_fault = bool(self.driver_fault)
-        if self.reset_fault:
-            step.warnings.append(f'driver fault latched ({self.driver_fault}): resetting')
         step.actions.append(Action.CONFIGURE)
+        if self.reset_fault and not self.closed_loop:
+            self._send_reset(step)
+
+    def _send_reset(self, step: Step) -> None:
+        self.reset_sent = True
+        step.warnings.append(f'driver fault latched ({self.driver_fault}): resetting')
+        step.actions.append(Action.RESET_DRIVER)
 
     def _controller_configured(self) -> bool:
         """Closed loop: the controller describes the settings asked for."""

@@ -249,12 +249,12 @@ class SequencerNode(Node):
                 if self._param_client.service_is_ready() or self.core.closed_loop:
                     self._futures.append(self._param_client.call_async(
                         _set_parameters(self.core.settings())))
-                if self.core.reset_fault:
-                    if self._reset_client.service_is_ready():
-                        self._reset_future = self._reset_client.call_async(Trigger.Request())
-                    else:
-                        self._reset_answer = (
-                            False, f'service {contract.SERVICE_DRIVER_RESET} not available')
+            elif action is Action.RESET_DRIVER:
+                if self._reset_client.service_is_ready():
+                    self._reset_future = self._reset_client.call_async(Trigger.Request())
+                else:
+                    self._reset_answer = (
+                        False, f'service {contract.SERVICE_DRIVER_RESET} not available')
             elif action is Action.RESTORE_CONTROLLER and self._param_client.service_is_ready():
                 self._param_client.call_async(_set_parameters({'enabled': True}))
 

@@ -16,6 +16,7 @@ from sea_experiments.sequencer import (
     DRIVER,
     PLANT,
     RECORDER_LOST,
+    Action,
     BenchView,
     Phase,
     RecorderHealth,
@@ -74,6 +75,51 @@ def test_an_accepted_reset_waits_for_the_fault_to_clear():
     seq = _configuring('pressure 1.2e7 Pa beyond the limit')
     (end,) = seq.supervise(6.0, accepted).events
     assert 'still reports the fault after the reset' in end['reason']
+
+
+def test_a_closed_loop_reset_waits_until_the_controller_runs_the_settings():
+    # after a watchdog fault the controller is restarted; the driver accepts a reset only
+    # once valid commands arrive again, so the reset goes out once the controller answers
+    # and describes the settings (a fresh clone's run was refused when sent before)
+    seq = Sequencer(build_plan(*SINES), control_rate_hz=1000.0, duration_s=None,
+                    lookahead_periods=5, record=False, lockstep=True,
+                    timeouts=Timeouts(configure_s=5.0), now_s=0.0)
+    seq.on_measurement(0.0)
+    seq.on_description(DRIVER, {})
+    seq.on_description(PLANT, {'profile': 'thesis_sim', 'control_rate_hz': 1000.0})
+    seq.on_description(CONTROLLER, dict(CONTROLLER_DEFAULTS))
+    seq.on_driver_fault('command watchdog: no valid motor command for 20 periods')
+    step = seq.supervise(0.1, BenchView(True, True))
+    assert step.actions == [Action.CONFIGURE] and seq.reset_fault
+    assert Action.RESET_DRIVER not in seq.supervise(0.2, BenchView(True, True)).actions
+    # answered, but not yet describing the settings: still no reset
+    assert Action.RESET_DRIVER not in seq.supervise(
+        0.3, BenchView(True, True, answers=())).actions
+    seq.on_description(CONTROLLER, {**CONTROLLER_DEFAULTS, **seq.settings()})
+    step = seq.supervise(0.4, BenchView(True, True, answers=()))
+    assert step.actions == [Action.RESET_DRIVER] and 'resetting' in step.warnings[0]
+    assert Action.RESET_DRIVER not in seq.supervise(
+        0.5, BenchView(True, True, answers=())).actions  # once
+    seq.on_driver_fault('')
+    seq.supervise(0.6, BenchView(True, True, answers=(), reset=(True, 'reset')))
+    assert seq.phase is Phase.RUNNING
+
+
+def test_an_open_loop_reset_goes_out_with_the_settings():
+    # open loop: the sequencer itself sends the commands once the plan runs; nothing to
+    # wait for
+    seq = Sequencer(build_plan('open_loop_sines', {'n_sines': 1, 'min_cycles': 1}),
+                    control_rate_hz=1000.0, duration_s=None, lookahead_periods=5,
+                    record=False, lockstep=True, timeouts=Timeouts(configure_s=5.0),
+                    now_s=0.0)
+    seq.on_measurement(0.0)
+    seq.on_description(DRIVER, {})
+    seq.on_description(PLANT, {'profile': 'thesis_sim', 'control_rate_hz': 1000.0})
+    seq.on_description(CONTROLLER, dict(CONTROLLER_DEFAULTS))
+    seq.on_driver_fault('spring torque 85.3 N·m beyond the 85.0 N·m limit')
+    step = seq.supervise(0.1, BenchView(True, True))
+    assert not seq.closed_loop
+    assert step.actions == [Action.CONFIGURE, Action.RESET_DRIVER]
 
 
 def test_no_reset_needed_no_reset_waited_for():
