@@ -32,14 +32,21 @@ CONTROLLER_DEFAULTS = {'law': 'pi', 'mode': 'robot_in_control', 'feedback': 'spr
                        'enabled': True}
 
 
-def _configuring(fault: str = '', record: bool = False) -> Sequencer:
-    seq = Sequencer(build_plan(*SINES), control_rate_hz=1000.0, duration_s=None,
+def _described(plan=SINES, record: bool = False, **timeouts: float) -> Sequencer:
+    """A sequencer for ``plan`` that has seen the bench measure and describe itself
+    (the driver's state not yet reported)."""
+    seq = Sequencer(build_plan(*plan), control_rate_hz=1000.0, duration_s=None,
                     lookahead_periods=5, record=record, lockstep=True,
-                    timeouts=Timeouts(configure_s=5.0, recorder_stall_s=1.0), now_s=0.0)
+                    timeouts=Timeouts(**timeouts), now_s=0.0)
     seq.on_measurement(0.0)
     seq.on_description(DRIVER, {})
     seq.on_description(PLANT, {'profile': 'thesis_sim', 'control_rate_hz': 1000.0})
     seq.on_description(CONTROLLER, dict(CONTROLLER_DEFAULTS))
+    return seq
+
+
+def _configuring(fault: str = '', record: bool = False) -> Sequencer:
+    seq = _described(record=record, configure_s=5.0, recorder_stall_s=1.0)
     seq.on_driver_fault(fault)
     seq.supervise(0.1, BenchView(True, True))
     if record:
@@ -81,13 +88,7 @@ def test_a_closed_loop_reset_waits_until_the_controller_runs_the_settings():
     # after a watchdog fault the controller is restarted; the driver accepts a reset only
     # once valid commands arrive again, so the reset goes out once the controller answers
     # and describes the settings (a fresh clone's run was refused when sent before)
-    seq = Sequencer(build_plan(*SINES), control_rate_hz=1000.0, duration_s=None,
-                    lookahead_periods=5, record=False, lockstep=True,
-                    timeouts=Timeouts(configure_s=5.0), now_s=0.0)
-    seq.on_measurement(0.0)
-    seq.on_description(DRIVER, {})
-    seq.on_description(PLANT, {'profile': 'thesis_sim', 'control_rate_hz': 1000.0})
-    seq.on_description(CONTROLLER, dict(CONTROLLER_DEFAULTS))
+    seq = _described(configure_s=5.0)
     seq.on_driver_fault('command watchdog: no valid motor command for 20 periods')
     step = seq.supervise(0.1, BenchView(True, True))
     assert step.actions == [Action.CONFIGURE] and seq.reset_fault
@@ -108,14 +109,7 @@ def test_a_closed_loop_reset_waits_until_the_controller_runs_the_settings():
 def test_an_open_loop_reset_goes_out_with_the_settings():
     # open loop: the sequencer itself sends the commands once the plan runs; nothing to
     # wait for
-    seq = Sequencer(build_plan('open_loop_sines', {'n_sines': 1, 'min_cycles': 1}),
-                    control_rate_hz=1000.0, duration_s=None, lookahead_periods=5,
-                    record=False, lockstep=True, timeouts=Timeouts(configure_s=5.0),
-                    now_s=0.0)
-    seq.on_measurement(0.0)
-    seq.on_description(DRIVER, {})
-    seq.on_description(PLANT, {'profile': 'thesis_sim', 'control_rate_hz': 1000.0})
-    seq.on_description(CONTROLLER, dict(CONTROLLER_DEFAULTS))
+    seq = _described(('open_loop_sines', {'n_sines': 1, 'min_cycles': 1}), configure_s=5.0)
     seq.on_driver_fault('spring torque 85.3 N·m beyond the 85.0 N·m limit')
     step = seq.supervise(0.1, BenchView(True, True))
     assert not seq.closed_loop
@@ -195,13 +189,7 @@ def test_a_silent_or_idle_recorder_counts_as_lost():
 def test_the_plan_waits_for_the_drivers_state():
     """Until the driver's /diagnostics status is in, a latched fault would go unseen:
     the bench is not up, and no configure (hence no reset) is decided."""
-    seq = Sequencer(build_plan(*SINES), control_rate_hz=1000.0, duration_s=None,
-                    lookahead_periods=5, record=False, lockstep=True,
-                    timeouts=Timeouts(bench_s=2.0), now_s=0.0)
-    seq.on_measurement(0.0)
-    seq.on_description(DRIVER, {})
-    seq.on_description(PLANT, {'profile': 'thesis_sim', 'control_rate_hz': 1000.0})
-    seq.on_description(CONTROLLER, dict(CONTROLLER_DEFAULTS))
+    seq = _described(bench_s=2.0)
     assert not seq.supervise(0.1, BenchView(True, True)).actions
     assert seq.phase is Phase.WAIT_BENCH
     seq.on_driver_fault('sensor pressure_a_v out of range: 0.834 V')
