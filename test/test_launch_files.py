@@ -92,6 +92,7 @@ class _MainJobGraph:
 
     def __init__(self, log_dir: Path):
         self.log_dir = log_dir
+        self.rt_priority = 0  # Graph's: the scheduling of what starts next
         self.started: list[tuple[str, list[str]]] = []
 
     def start_bench(self, name, args=()):
