@@ -315,12 +315,12 @@ class Sequencer:
                             'metadata holds it)')
                     self.phase = Phase.RUNNING
             elif elapsed > self.timeouts.configure_s:
-                if view.answers is None or (self.reset_fault and view.reset is None):
+                if view.answers is None or (self.reset_sent and view.reset is None):
                     what = 'did not answer'
-                elif self.driver_fault:
-                    what = f'still reports the fault after the reset ({self.driver_fault})'
-                else:
+                elif not self._controller_configured():  # (closed loop: no reset sent yet)
                     what = 'did not describe the requested settings'
+                else:
+                    what = f'still reports the fault after the reset ({self.driver_fault})'
                 self._abort(f'controller or driver {what} within '
                             f'{self.timeouts.configure_s:g} s', step)
         return step

@@ -104,6 +104,14 @@ def test_a_closed_loop_reset_waits_until_the_controller_runs_the_settings():
     seq.on_driver_fault('')
     seq.supervise(0.6, BenchView(True, True, answers=(), reset=(True, 'reset')))
     assert seq.phase is Phase.RUNNING
+    # a controller that answers but never runs the settings: no reset is sent, and the
+    # run ends after configure_s saying what is missing
+    seq = _described(configure_s=5.0)
+    seq.on_driver_fault('command watchdog: no valid motor command for 20 periods')
+    seq.supervise(0.1, BenchView(True, True))
+    (end,) = seq.supervise(5.5, BenchView(True, True, answers=())).events
+    assert not seq.reset_sent
+    assert 'did not describe the requested settings' in end['reason'], end['reason']
 
 
 def test_an_open_loop_reset_goes_out_with_the_settings():
