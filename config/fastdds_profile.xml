@@ -11,13 +11,15 @@
   publisher 0.0-2.8 s after its node was created (8 starts) with the default, and
   0.0-0.25 s with this setting.
 
-  Reliable writers' heartbeat every 0.5 s, not 3 s: a writer repairs a lost sample only
+  Reliable writers' heartbeat every 0.2 s, not 3 s: a writer repairs a lost sample only
   when its reader answers the writer's next heartbeat. A sample dropped on a full
   shared-memory queue of a busy reader (the recorder takes ~15 topics at the control
   rate) then arrives up to 3 s late, and a sparse topic (the experiment events) has no
-  later sample to reveal the loss sooner. 50 ms was tried and costs the 1 kHz realtime
-  loop (every heartbeat wakes the reader): bench_graph.py, 10 s, load 3.1-3.4, answered
-  in time 1.6 % and 7.2 % against 33 % without the profile and 35 % with 0.5 s.
+  later sample to reveal the loss sooner. The period also sets how the realtime loop's
+  late answers fall: at 1 kHz with the recorder they bunch at the heartbeat's phase, and
+  fewer come with a shorter period (bench_graph.py, 60 s runs alternated in one
+  invocation, SCHED_FIFO, docs/real-bench.md "Fourth round"): answered in time 99.38 %
+  with 3 s, 99.32-99.71 % with 0.5 s, 99.88-99.96 % with 0.1 s, 99.92-99.97 % with 0.2 s.
 
   The participant's asynchronous sender thread (dds.asyn.*) under normal scheduling,
   even in a process started under SCHED_FIFO (the realtime bench: every other thread
@@ -48,7 +50,7 @@
       <times>
         <heartbeatPeriod>
           <sec>0</sec>
-          <nanosec>500000000</nanosec>
+          <nanosec>200000000</nanosec>
         </heartbeatPeriod>
       </times>
     </data_writer>
