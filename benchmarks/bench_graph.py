@@ -56,8 +56,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from sea_experiments import bench
-from sea_experiments.graph import REALTIME_PRIORITY, Graph, isolated_env, ros_args
+from sea_experiments.graph import Graph, isolated_env, ros_args
 from sea_experiments.launch_bench import start_simulated_bench
+from sea_experiments.sched import REALTIME_PRIORITY
 from sea_msgs_py import contract, messages
 from sea_msgs_py.node import CONTROL_QOS, DIAGNOSTICS_QOS, EVENTS_QOS
 

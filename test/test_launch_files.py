@@ -9,6 +9,9 @@ their defaults, overridden by ``name:=value``, then the opaque function.
 from __future__ import annotations
 
 import importlib.util
+import os
+import shlex
+import subprocess
 import sys
 import types
 from pathlib import Path
@@ -20,6 +23,7 @@ from ament_index_python.packages import get_package_share_directory
 from sea_experiments import bench
 from sea_experiments.graph import BENCH_EXECUTABLES
 from sea_experiments.launch_bench import start_simulated_bench
+from sea_experiments.sched import REALTIME_PRIORITY
 from sea_plant_sim.params import available_profiles, load_profile
 
 SHARE = Path(get_package_share_directory('sea_experiments'))
@@ -147,6 +151,38 @@ def test_bench_launch_sets_the_plant_up_for_an_experiment(monkeypatch):
         'bench.launch.py', monkeypatch, experiment='swing_torque_tracking'))}
     plant = yaml.safe_load(Path(launched['plant_sim'].kwargs['parameters'][0]).read_text())
     assert plant['plant_sim']['ros__parameters']['plant']['output']['mode'] == 'pendulum'
+
+
+def test_bench_launch_starts_the_nodes_under_sched_fifo_on_the_wall_clock_only(monkeypatch):
+    def prefixes(**arguments):
+        return {n.kwargs.get('prefix') for n in nodes(evaluate('bench.launch.py', monkeypatch,
+                                                               **arguments))}
+
+    (realtime,) = prefixes(clock_mode='realtime')
+    assert realtime.endswith(f'-m sea_experiments.sched {REALTIME_PRIORITY} --')
+    assert prefixes(clock_mode='realtime', rt_priority='55') == {realtime.replace(
+        f' {REALTIME_PRIORITY} --', ' 55 --')}
+    assert prefixes(clock_mode='realtime', rt_priority='0') == {None}
+    assert prefixes(clock_mode='lockstep') == {None}
+    # what ros2 launch runs: the prefix, then the node's command; the node's process
+    # runs under the priority where the OS allows it, else under normal scheduling
+    report = 'import os; print(os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)'
+    proc = subprocess.run([*shlex.split(realtime), sys.executable, '-c', report],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    policy, priority = map(int, proc.stdout.split())
+    assert (policy, priority) in ((os.SCHED_FIFO, REALTIME_PRIORITY), (os.SCHED_OTHER, 0))
+    assert (policy == os.SCHED_OTHER) == ('refused' in proc.stderr), proc.stderr
+
+
+@pytest.mark.parametrize('arguments, match', [
+    ({'clock_mode': 'lockstep', 'rt_priority': '40'}, 'never sleeps'),
+    ({'clock_mode': 'realtime', 'rt_priority': '120'}, '1-99'),
+    ({'clock_mode': 'realtime', 'rt_priority': 'high'}, 'rt_priority:=high'),
+])
+def test_bench_launch_refuses_a_bad_rt_priority(arguments, match, monkeypatch):
+    with pytest.raises(ValueError, match=match):
+        evaluate('bench.launch.py', monkeypatch, **arguments)
 
 
 def test_bench_launch_refuses_an_unknown_clock_mode(monkeypatch):

@@ -27,8 +27,9 @@ from sea_bag.reader import read_bag
 from sea_bag.run_metadata import STATUS_COMPLETED, RunMetadata
 from sea_experiments import bench
 from sea_experiments.experiments import build_plan
-from sea_experiments.graph import REALTIME_PRIORITY, ros_args
+from sea_experiments.graph import ros_args
 from sea_experiments.launch_bench import start_simulated_bench
+from sea_experiments.sched import REALTIME_PRIORITY
 from sea_msgs_py import contract
 
 RATE_HZ = 250.0

@@ -20,10 +20,17 @@ experiment
     body), as the main job does for the experiment it runs.
 control_rate_hz
     Control rate of plant and controller, Hz.
+rt_priority
+    SCHED_FIFO priority of the three nodes (1-99; 0: normal scheduling). Default: 40
+    on the wall clock (what ``bench_run --realtime`` gives them), none in lockstep
+    (refused there: a lockstep graph never sleeps). Each node starts through
+    ``python3 -m sea_experiments.sched``, which runs it under normal scheduling, with
+    one line on stderr, where the OS refuses the priority.
 """
 
 from __future__ import annotations
 
+import sys
 import tempfile
 from pathlib import Path
 
@@ -40,6 +47,8 @@ ARGUMENTS = {
     'experiment': ('', 'optional: set the plant up for this experiment (output mode, body)'),
     'control_rate_hz': (f'{contract.CONTROL_RATE_HZ_DEFAULT:g}',
                         'control rate of plant and controller, Hz'),
+    'rt_priority': ('', 'SCHED_FIFO priority 1-99 of the nodes, 0: none (default: 40 on '
+                        'the wall clock, none in lockstep)'),
 }
 
 
@@ -48,20 +57,32 @@ def bench_nodes(context) -> list:
     from sea_experiments import bench
     from sea_experiments.experiments import build_plan
     from sea_experiments.launch_bench import write_params_file
+    from sea_experiments.sched import rt_priority_for
 
     value = {name: LaunchConfiguration(name).perform(context) for name in ARGUMENTS}
     plan = build_plan(value['experiment'], {}) if value['experiment'] else None
     plant = bench.bench_plant(value['profile'], plan)
     parameters = bench.node_parameters(plant, clock_mode=value['clock_mode'],
                                        control_rate_hz=float(value['control_rate_hz']))
+    requested = value['rt_priority'].strip()
+    try:
+        priority = rt_priority_for(value['clock_mode'], int(requested) if requested else None)
+    except ValueError as exc:
+        raise ValueError(f'rt_priority:={requested}: {exc}') from None
+    # the priority is set in the node's own process before it starts, so that every
+    # thread (DDS's too) inherits it
+    prefix = {'prefix': f'{sys.executable} -m sea_experiments.sched {priority} --'
+              } if priority else {}
     directory = Path(tempfile.mkdtemp(prefix='sea_bench_params_'))
     actions: list = [LogInfo(msg=f'sea bench: profile {plant.profile}, clock mode '
-                                 f"{value['clock_mode']}; parameter files in {directory}")]
+                                 f"{value['clock_mode']}, "
+                                 f"{f'SCHED_FIFO {priority}' if priority else 'normal scheduling'}"
+                                 f'; parameter files in {directory}')]
     for name, values in parameters.items():
         package, executable = bench.SIMULATED_BENCH_NODES[name]
         path = write_params_file(directory / f'{name}.yaml', name, values)
         actions.append(Node(package=package, executable=executable, name=name,
-                            parameters=[str(path)], output='screen'))
+                            parameters=[str(path)], output='screen', **prefix))
     return actions
 
 

@@ -20,6 +20,8 @@ from pathlib import Path
 
 from ament_index_python.packages import PackageNotFoundError, get_package_prefix
 
+from sea_experiments.sched import try_fifo
+
 BENCH_EXECUTABLES = {
     'plant_sim': ('sea_plant_sim', 'plant_sim'),
     'hw_driver': ('sea_hw_driver', 'hw_driver'),
@@ -110,20 +112,6 @@ class NodeProcess:
             return False
 
 
-REALTIME_PRIORITY = 40
-"""SCHED_FIFO priority of the bench's nodes in a realtime run (``docs/real-bench.md``):
-above every normally scheduled process, below the interrupt threads of a PREEMPT_RT
-kernel (50), so the DAQ's and the network's interrupts still get through."""
-
-
-def _try_fifo(priority: int) -> None:
-    """In a child before exec: SCHED_FIFO at ``priority`` if the OS allows it."""
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-    except OSError:
-        pass  # normal scheduling
-
-
 @dataclass
 class Graph:
     """A set of node processes, stopped together."""
@@ -147,7 +135,7 @@ class Graph:
         priority = self.rt_priority
         proc = subprocess.Popen([str(path), *args], stdout=log, stderr=subprocess.STDOUT,
                                 env=self.env, start_new_session=True,
-                                preexec_fn=(lambda: _try_fifo(priority)) if priority else None)
+                                preexec_fn=(lambda: try_fifo(priority)) if priority else None)
         node = NodeProcess(name, proc, log_path)
         self.nodes[name] = node
         return node

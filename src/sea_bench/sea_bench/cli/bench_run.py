@@ -25,14 +25,9 @@ from sea_bag.run_metadata import STATUS_COMPLETED
 from sea_experiments import bench
 from sea_experiments.cli import catalogue
 from sea_experiments.experiments import build_plan
-from sea_experiments.graph import (
-    REALTIME_PRIORITY,
-    ExecutableNotFoundError,
-    Graph,
-    isolated_env,
-    ros_args,
-)
+from sea_experiments.graph import ExecutableNotFoundError, Graph, isolated_env, ros_args
 from sea_experiments.launch_bench import start_simulated_bench
+from sea_experiments.sched import REALTIME_PRIORITY, rt_priority_for
 from sea_msgs_py.cli import ArgumentParser, CliError, fail, parse_assignments
 
 DEFAULT_EXPERIMENT = 'large_force_bandwidth'
@@ -95,13 +90,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if args.rt_priority is not None and not 0 <= args.rt_priority <= 99:
-        return fail(f'--rt-priority {args.rt_priority}: 0 (normal scheduling) or 1-99')
-    if args.rt_priority and not args.realtime:
-        return fail('--rt-priority is for --realtime: a lockstep graph never sleeps, and under '
-                    'SCHED_FIFO it would hold the CPU')
-    rt_priority = (REALTIME_PRIORITY if args.rt_priority is None else args.rt_priority
-                   ) if args.realtime else 0
+    try:
+        rt_priority = rt_priority_for('realtime' if args.realtime else 'lockstep',
+                                      args.rt_priority)
+    except ValueError as exc:
+        return fail(f'--rt-priority: {exc}')
     try:
         params = parse_assignments(args.set, '--set') if args.set else dict(
             DEFAULT_PARAMS.get(args.experiment, {}))
