@@ -73,7 +73,7 @@ from sea_plant_sim.params import (
     KERNEL_SOURCES,
     PlantParams,
 )
-from sea_plant_sim.sensors import NRAW, raw_sample
+from sea_plant_sim.sensors import NMEM, NRAW, raw_sample, reset_memory
 
 from .errors import DiagnosisError
 
@@ -115,9 +115,11 @@ def _loop(k: np.ndarray, seed: int, period_s: float, substeps: int, drv: np.ndar
     tru = np.zeros(NTRUTH)
     m = np.zeros(drv_k.NM)
     state = np.zeros(law.NS)
+    mem = np.zeros(NMEM)
     initial_state(k, x)
+    reset_memory(x, mem)
     truth(x, u, k, tru)
-    raw_sample(x, u, k, seed, 0, raw)
+    raw_sample(x, mem, u, k, seed, 0, raw)
     fifo = np.zeros(delay + 1)
     head = 0
     answer_sp = np.zeros(inputs.shape[0])  # each sample's answer (realtime schedule)
@@ -169,7 +171,7 @@ def _loop(k: np.ndarray, seed: int, period_s: float, substeps: int, drv: np.ndar
         u[U_FH] = inputs[n, 3]
         u[U_FV] = inputs[n, 4]
         advance_period(x, u, k, period_s, substeps, work, piv)
-        raw_sample(x, u, k, seed, n + 1, raw)
+        raw_sample(x, mem, u, k, seed, n + 1, raw)
         if keep_truth:
             truth(x, u, k, tru)
 

@@ -225,6 +225,11 @@ _TABLE = [
     _spec('sensors.spring_encoder_deadband_rad', 0.0, 'rad',
           'spring rotation sensor dead band: reads 0 within +-deadband, then sign(d)(|d| - '
           'deadband) (before the quantisation; 0 = off)', 0.0, 0.5),
+    _spec('sensors.spring_encoder_play_rad', 0.0, 'rad',
+          'spring rotation sensor play (hysteretic dead band), total width w: the reading '
+          'moves only when the deflection leaves the band of width w centred on the reading, '
+          'so after a reversal it lags the deflection by w/2 (before the dead band and the '
+          'quantisation; 0 = off)', 0.0, 0.5),
     _spec('sensors.output_encoder_counts_per_rev', ds.OUTPUT_ENCODER_COUNTS_PER_REV, 'counts/rev',
           'output encoder resolution', 1),
     _spec('sensors.load_cell_sensitivity_v_per_n', ds.LOAD_CELL_SENSITIVITY_V_PER_N, 'V/N',
@@ -264,7 +269,7 @@ _KERNEL_NAMES = (
     'MODE_FIXED', 'JO', 'MGL', 'BO', 'K_KNEE', 'B_KNEE', 'K_LC', 'L_GRF', 'THETA_O0',
     'ENC_M', 'ENC_S', 'ENC_O', 'LC_SENS', 'LC_LEVER', 'LC_OFF', 'LC_NOISE',
     'PR_SENS', 'PR_OFF', 'PR_NOISE', 'CM_SENS', 'CM_NOISE', 'SUBSTEPS',
-    'K_ORIF', 'P_ORIF', 'BACKLASH', 'DEADBAND',
+    'K_ORIF', 'P_ORIF', 'BACKLASH', 'DEADBAND', 'PLAY',
 )
 N_KERNEL = len(_KERNEL_NAMES)
 """Length of the kernel parameter vector."""
@@ -280,7 +285,7 @@ N_KERNEL = len(_KERNEL_NAMES)
  K_MODE_FIXED, K_JO, K_MGL, K_BO, K_K_KNEE, K_B_KNEE, K_K_LC, K_L_GRF, K_THETA_O0,
  K_ENC_M, K_ENC_S, K_ENC_O, K_LC_SENS, K_LC_LEVER, K_LC_OFF, K_LC_NOISE,
  K_PR_SENS, K_PR_OFF, K_PR_NOISE, K_CM_SENS, K_CM_NOISE, K_SUBSTEPS,
- K_K_ORIF, K_P_ORIF, K_BACKLASH, K_DEADBAND) = range(N_KERNEL)
+ K_K_ORIF, K_P_ORIF, K_BACKLASH, K_DEADBAND, K_PLAY) = range(N_KERNEL)
 assert all(globals()['K_' + n] == i for i, n in enumerate(_KERNEL_NAMES))
 
 
@@ -684,6 +689,7 @@ class PlantParams:
         k[K_P_ORIF] = v['pump.orifice_transition_pa']
         k[K_BACKLASH] = 0.5 * v['spring.backlash_rad']
         k[K_DEADBAND] = v['sensors.spring_encoder_deadband_rad']
+        k[K_PLAY] = v['sensors.spring_encoder_play_rad']
         k.setflags(write=False)
         return k
 

@@ -31,7 +31,7 @@ from sea_plant_sim.dynamics import (
     truth,
 )
 from sea_plant_sim.params import K_SUBSTEPS, PlantParams
-from sea_plant_sim.sensors import NRAW, raw_sample
+from sea_plant_sim.sensors import NMEM, NRAW, raw_sample, reset_memory
 
 __all__ = ['Plant', 'RawSample', 'period_kernel', 'run_kernel']
 
@@ -57,15 +57,16 @@ assert NTRUTH == len(contract.PLANT_TRUTH_NAMES)
 
 
 @nb.njit(cache=True, error_model='numpy')
-def period_kernel(x: np.ndarray, u: np.ndarray, k: np.ndarray, seed: int, index: int,
-                  period_s: float, substeps: int, setpoint_v: float, enable: float,
+def period_kernel(x: np.ndarray, mem: np.ndarray, u: np.ndarray, k: np.ndarray, seed: int,
+                  index: int, period_s: float, substeps: int, setpoint_v: float, enable: float,
                   external_torque_nm: float, grf_horizontal_n: float, grf_vertical_n: float,
                   raw_out: np.ndarray, truth_out: np.ndarray, work: np.ndarray,
                   piv: np.ndarray) -> None:
     """One control period: amplifier command, ``substeps`` ROS2 steps with the inputs
     held, then the raw sample (noise keyed by ``index``) and the truth at the new time.
 
-    The building block of :func:`run_kernel` and of a compiled closed loop.
+    The building block of :func:`run_kernel` and of a compiled closed loop; ``mem`` is the
+    sensor memory (:func:`sea_plant_sim.sensors.reset_memory`).
     """
     u[U_ICMD] = amplifier_command(setpoint_v, enable, k)
     u[U_EN] = 1.0 if enable > 0.5 else 0.0
@@ -73,19 +74,21 @@ def period_kernel(x: np.ndarray, u: np.ndarray, k: np.ndarray, seed: int, index:
     u[U_FH] = grf_horizontal_n
     u[U_FV] = grf_vertical_n
     advance_period(x, u, k, period_s, substeps, work, piv)
-    raw_sample(x, u, k, seed, index, raw_out)
+    raw_sample(x, mem, u, k, seed, index, raw_out)
     truth(x, u, k, truth_out)
 
 
 @nb.njit(cache=True, error_model='numpy')
-def run_kernel(x: np.ndarray, u: np.ndarray, k: np.ndarray, seed: int, index0: int,
-               period_s: float, substeps: int, inputs: np.ndarray, raw_out: np.ndarray,
-               truth_out: np.ndarray, work: np.ndarray, piv: np.ndarray) -> None:
+def run_kernel(x: np.ndarray, mem: np.ndarray, u: np.ndarray, k: np.ndarray, seed: int,
+               index0: int, period_s: float, substeps: int, inputs: np.ndarray,
+               raw_out: np.ndarray, truth_out: np.ndarray, work: np.ndarray,
+               piv: np.ndarray) -> None:
     """Advance ``len(inputs)`` control periods; write raw samples and truth per period.
 
     Parameters
     ----------
     x : (NX,) state, advanced in place.
+    mem : (NMEM,) sensor memory, updated in place.
     u : (NU,) input vector, left holding the last period's inputs.
     k : kernel parameter vector (``PlantParams.kernel``).
     seed, index0 : noise seed and the sample index before the first period.
@@ -96,7 +99,7 @@ def run_kernel(x: np.ndarray, u: np.ndarray, k: np.ndarray, seed: int, index0: i
     work, piv : scratch from :func:`sea_plant_sim.dynamics.make_workspace`.
     """
     for n in range(inputs.shape[0]):
-        period_kernel(x, u, k, seed, index0 + n + 1, period_s, substeps, inputs[n, 0],
+        period_kernel(x, mem, u, k, seed, index0 + n + 1, period_s, substeps, inputs[n, 0],
                       inputs[n, 1], inputs[n, 2], inputs[n, 3], inputs[n, 4], raw_out[n],
                       truth_out[n], work, piv)
 
@@ -110,13 +113,15 @@ def _step_kernel(buf: np.ndarray, piv: np.ndarray, k: np.ndarray, seed: int, ind
     o = 0
     x = buf[o:o + NX]
     o += NX
+    mem = buf[o:o + NMEM]
+    o += NMEM
     u = buf[o:o + NU]
     o += NU
     raw = buf[o:o + NRAW]
     o += NRAW
     tru = buf[o:o + NTRUTH]
     o += NTRUTH
-    period_kernel(x, u, k, seed, index, period_s, substeps, setpoint_v, enable,
+    period_kernel(x, mem, u, k, seed, index, period_s, substeps, setpoint_v, enable,
                   external_torque_nm, grf_horizontal_n, grf_vertical_n, raw, tru, buf[o:],
                   piv)
 
@@ -155,11 +160,14 @@ class Plant:
         self._seed = params.seed
         self._substeps = int(self._k[K_SUBSTEPS])
         work, self._piv = make_workspace()
-        # One buffer, viewed as state | inputs | raw sample | truth | integrator scratch.
-        self._buf = np.zeros(NX + NU + NRAW + NTRUTH + work.size)
+        # One buffer, viewed as state | sensor memory | inputs | raw sample | truth |
+        # integrator scratch.
+        self._buf = np.zeros(NX + NMEM + NU + NRAW + NTRUTH + work.size)
         o = 0
         self._x = self._buf[o:o + NX]
         o += NX
+        self._mem = self._buf[o:o + NMEM]
+        o += NMEM
         self._u = self._buf[o:o + NU]
         o += NU
         self._raw1 = self._buf[o:o + NRAW]
@@ -177,8 +185,9 @@ class Plant:
     # ------------------------------------------------------------ state
     def reset(self) -> None:
         """At rest: zero speeds and current, both lines at the accumulator charge pressure,
-        spring unloaded, time 0, sample index 0."""
+        spring unloaded, sensors settled on the unloaded spring, time 0, sample index 0."""
         initial_state(self._k, self._x)
+        reset_memory(self._x, self._mem)
         self._u[:] = 0.0
         self._index = 0
         self._fifo[:] = 0.0
@@ -200,11 +209,13 @@ class Plant:
         return self._x.copy()
 
     def set_state(self, x: np.ndarray) -> None:
-        """Replace the internal state (tests, warm starts); the time is kept."""
+        """Replace the internal state (tests, warm starts); the time is kept, the sensors
+        settle on the new state (the play's reading at its deflection)."""
         arr = np.asarray(x, dtype=float)
         if arr.shape != (NX,) or not np.all(np.isfinite(arr)):
             raise ValueError(f'state: expected {NX} finite values')
         self._x[:] = arr
+        reset_memory(self._x, self._mem)
         truth(self._x, self._u, self._k, self._truth1)
 
     # ------------------------------------------------------------ stepping
@@ -229,7 +240,7 @@ class Plant:
 
     def sample(self) -> RawSample:
         """Raw sensors at the current time (no advance; same noise as ``step`` returned)."""
-        raw_sample(self._x, self._u, self._k, self._seed, self._index, self._raw)
+        raw_sample(self._x, self._mem, self._u, self._k, self._seed, self._index, self._raw)
         return RawSample(*self._raw.tolist())
 
     def truth_vector(self) -> np.ndarray:
@@ -270,7 +281,8 @@ class Plant:
         inputs[:, 4] = _column('grf_vertical_n', grf_vertical_n, n, 0.0)
         raw = np.empty((n, NRAW))
         tru = np.empty((n, NTRUTH))
-        run_kernel(self._x, self._u, self._k, self._seed, self._index, self.control_period_s,
-                   self._substeps, inputs, raw, tru, self._work, self._piv)
+        run_kernel(self._x, self._mem, self._u, self._k, self._seed, self._index,
+                   self.control_period_s, self._substeps, inputs, raw, tru, self._work,
+                   self._piv)
         self._index += n
         return raw, tru

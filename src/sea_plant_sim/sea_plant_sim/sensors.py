@@ -3,12 +3,18 @@
 Channels, in the order of ``contract.RAW_SENSOR_CHANNELS``:
 
 * motor encoder: ``round(N theta_pump cpr_m / 2 pi)`` counts (motor shaft);
-* spring rotation sensor: ``round(db(theta_v - theta_o) cpr_s / 2 pi)`` counts, ``db`` the
-  sensor's dead band (:func:`deadband`, off by default);
+* spring rotation sensor: ``round(db(r) cpr_s / 2 pi)`` counts, ``r`` the reading of the
+  deflection ``theta_v - theta_o`` through the sensor's play (:func:`play`, a hysteretic
+  dead band), ``db`` its dead band about zero (:func:`deadband`); both off by default;
 * output encoder: ``round(theta_o cpr_o / 2 pi)`` counts from hanging;
 * load cell: ``offset + sensitivity * torque / lever + noise`` V;
 * pressures A, B: ``offset + sensitivity * p_abs + noise`` V;
 * current monitor: ``gain * i + noise`` V.
+
+The play makes the sensor stateful: its reading is kept between samples in the sensor
+memory ``mem`` (length :data:`NMEM`), which :func:`reset_memory` sets to the deflection of
+a state (the reset, a replaced state) and :func:`raw_sample` updates.  The reading moves at
+the samples only, as a sampled sensor's does.
 
 Counts are float-valued integers (round half up).  Noise is Gaussian from a
 counter-based generator: splitmix64 of (seed, sample index, channel) gives two
@@ -37,14 +43,20 @@ from sea_plant_sim.params import (
     K_LC_OFF,
     K_LC_SENS,
     K_N,
+    K_PLAY,
     K_PR_NOISE,
     K_PR_OFF,
     K_PR_SENS,
 )
 
-__all__ = ['NRAW', 'deadband', 'gaussian', 'quantise', 'raw_sample', 'splitmix64']
+__all__ = ['MEM_SPRING_READING', 'NMEM', 'NRAW', 'deadband', 'gaussian', 'play', 'quantise',
+           'raw_sample', 'reset_memory', 'splitmix64']
 
 NRAW = 7
+NMEM = 1
+"""Length of the sensor memory (what the sensors keep between samples)."""
+MEM_SPRING_READING = 0
+"""Index in the sensor memory: the spring rotation sensor's reading through its play, rad."""
 CH_LOAD_CELL, CH_PRESSURE_A, CH_PRESSURE_B, CH_CURRENT = 0, 1, 2, 3
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _MIX1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -96,12 +108,38 @@ def deadband(angle_rad: float, width_rad: float) -> float:
     return 0.0
 
 
+@nb.njit(cache=True, inline='always', error_model='numpy')
+def play(angle_rad: float, reading_rad: float, width_rad: float) -> float:
+    """Play operator (hysteretic dead band of total width ``width``): the new reading.
+
+    The reading stays put while ``angle`` is within ``width/2`` of it and is dragged along
+    at ``angle -+ width/2`` once it leaves: rising it reads ``angle - width/2``, falling
+    ``angle + width/2``, flat for ``width`` of travel after each reversal.  Width 0 reads
+    ``angle`` exactly.
+    """
+    half = 0.5 * width_rad
+    if angle_rad - reading_rad > half:
+        return angle_rad - half
+    if reading_rad - angle_rad > half:
+        return angle_rad + half
+    return reading_rad
+
+
 @nb.njit(cache=True, error_model='numpy')
-def raw_sample(x: np.ndarray, u: np.ndarray, k: np.ndarray, seed: int, index: int,
-               out: np.ndarray) -> None:
-    """Raw channels of state ``x`` (inputs ``u``) for sample ``index``, into ``out``."""
+def reset_memory(x: np.ndarray, mem: np.ndarray) -> None:
+    """Sensor memory settled on state ``x``: the play's reading at the deflection."""
+    mem[MEM_SPRING_READING] = x[X_THV] - x[X_THO]
+
+
+@nb.njit(cache=True, error_model='numpy')
+def raw_sample(x: np.ndarray, mem: np.ndarray, u: np.ndarray, k: np.ndarray, seed: int,
+               index: int, out: np.ndarray) -> None:
+    """Raw channels of state ``x`` (inputs ``u``) for sample ``index``, into ``out``;
+    the sensor memory ``mem`` is updated (sampling one state twice reads the same)."""
     out[0] = quantise(k[K_N] * x[X_THP], k[K_ENC_M])
-    out[1] = quantise(deadband(x[X_THV] - x[X_THO], k[K_DEADBAND]), k[K_ENC_S])
+    reading = play(x[X_THV] - x[X_THO], mem[MEM_SPRING_READING], k[K_PLAY])
+    mem[MEM_SPRING_READING] = reading
+    out[1] = quantise(deadband(reading, k[K_DEADBAND]), k[K_ENC_S])
     out[2] = quantise(x[X_THO], k[K_ENC_O])
     force_n = load_cell_torque(x, u, k) / k[K_LC_LEVER]
     out[3] = (k[K_LC_OFF] + k[K_LC_SENS] * force_n

@@ -1,6 +1,6 @@
 """Physics of the effect forms that are off in every shipped profile (issue 11.2):
-orifice leakage, spring backlash, rotation-sensor dead band, hose compliance, amplifier
-gain error.  Analytic laws, the analytic Jacobian against finite differences, and the
+orifice leakage, spring backlash, rotation-sensor dead band and play, hose compliance,
+amplifier gain error.  Analytic laws, the analytic Jacobian against finite differences, and the
 all-off plant unchanged."""
 
 import math
@@ -26,7 +26,8 @@ from sea_plant_sim.dynamics import (
     spring_torque,
 )
 from sea_plant_sim.params import K_V_LINE, load_profile
-from sea_plant_sim.sensors import NRAW, raw_sample
+from sea_plant_sim.plant import Plant
+from sea_plant_sim.sensors import NMEM, NRAW, play, raw_sample
 
 BAR = 1e5
 
@@ -111,14 +112,107 @@ def test_deadband_sensor_reads_zero_inside_and_offset_outside() -> None:
     cpr = 4096.0
     for defl in (-0.0039, 0.0, 0.002, 0.0039):
         x[X_THV] = defl
-        raw_sample(x, np.zeros(NU), p.kernel, 0, 1, out)
+        raw_sample(x, np.zeros(NMEM), np.zeros(NU), p.kernel, 0, 1, out)
         assert out[1] == 0.0
     for defl in (0.02, -0.03):
         x[X_THV] = defl
-        raw_sample(x, np.zeros(NU), p.kernel, 0, 1, out)
+        raw_sample(x, np.zeros(NMEM), np.zeros(NU), p.kernel, 0, 1, out)
         expect = math.floor((defl - math.copysign(db, defl)) * cpr / (2 * math.pi) + 0.5)
         assert out[1] == expect
         assert abs(out[1]) < abs(math.floor(defl * cpr / (2 * math.pi) + 0.5))
+
+
+def _triangle(amplitude_rad: float, step_rad: float, legs: int) -> np.ndarray:
+    """0 -> +A -> -A -> +A ...: ``legs`` half-periods after the first rise."""
+    rise = np.arange(0.0, amplitude_rad, step_rad)
+    down = np.arange(amplitude_rad, -amplitude_rad, -step_rad)
+    parts = [rise] + [down if i % 2 == 0 else -down for i in range(legs)]
+    return np.concatenate(parts)
+
+
+def test_play_sensor_lags_by_half_the_width_and_is_flat_at_reversals() -> None:
+    """A triangle of deflection through the spring sensor's play of width w (fine counts):
+    rising it reads d - w/2, falling d + w/2; after each reversal the reading stays flat
+    for w of travel; the zero-zone dead band off."""
+    w, amp = 0.01, 0.04
+    cpr = 2.0 ** 24
+    p = load_profile('as_built', {'sensors.spring_encoder_play_rad': w,
+                                  'sensors.spring_encoder_counts_per_rev': int(cpr)})
+    defl = _triangle(amp, 1e-4, 3)
+    x = np.zeros(NX)
+    initial_state(p.kernel, x)
+    mem = np.zeros(NMEM)
+    out = np.zeros(NRAW)
+    reading = np.empty_like(defl)
+    for n, d in enumerate(defl):
+        x[X_THV] = d
+        raw_sample(x, mem, np.zeros(NU), p.kernel, 0, n, out)
+        reading[n] = out[1] * 2.0 * math.pi / cpr
+    count = 2.0 * math.pi / cpr
+    rising = np.diff(defl, prepend=-1.0) > 0.0
+    # first rise from rest: 0 until d = w/2, then d - w/2
+    first = np.arange(defl.size) < int(round(amp / 1e-4))
+    assert np.all(np.abs(reading[first & (defl <= w / 2)]) <= count)
+    assert np.allclose(reading[first & (defl > w / 2)], defl[first & (defl > w / 2)] - w / 2,
+                       atol=count)
+    # later legs, away from the reversals: the lag is w/2 against the motion
+    later = ~first & (np.abs(defl) < amp - w - 1e-9)
+    expect = np.where(rising, defl - w / 2, defl + w / 2)
+    assert np.allclose(reading[later], expect[later], atol=count)
+    # at the reversal from +A: flat at A - w/2 until the deflection has fallen by w
+    top = int(np.argmax(defl))
+    flat = (np.arange(defl.size) >= top) & (np.arange(defl.size) < top + int(0.0099 / 1e-4))
+    assert np.allclose(reading[flat], amp - w / 2, atol=count)
+    assert reading[top + int(0.0101 / 1e-4) + 1] < amp - w / 2 - 0.5e-4
+
+
+def test_play_of_zero_width_reads_the_deflection_exactly() -> None:
+    for d, r in ((0.013, -0.2), (-0.4, 0.0), (0.0, 0.3)):
+        assert play(d, r, 0.0) == d
+    assert play(0.004, 0.0, 0.01) == 0.0
+    assert play(0.006, 0.0, 0.01) == pytest.approx(0.001, abs=1e-15)
+    assert play(-0.006, 0.0, 0.01) == pytest.approx(-0.001, abs=1e-15)
+
+
+def test_reset_and_set_state_settle_the_play_reading() -> None:
+    """Reset clears the play's reading: a plant whose reading sat at 0.05 rad reads 0
+    counts after reset (a stale reading would read 0.05 - w/2 = 0.04 rad at zero
+    deflection); a replaced state reads its own deflection, not the old reading."""
+    w = 0.02
+    p = load_profile('as_built', {'sensors.spring_encoder_play_rad': w})
+    cpr = p['sensors.spring_encoder_counts_per_rev']
+
+    def counts(angle_rad: float) -> float:
+        return math.floor(angle_rad * cpr / (2 * math.pi) + 0.5)
+
+    plant = Plant(p)
+    x = plant.state
+    x[X_THV] = x[X_THO] + 0.05
+    plant.set_state(x)
+    assert plant.sample().spring_encoder_counts == counts(0.05)
+    x[X_THV] = x[X_THO] + 0.045  # within w/2 of the old reading, which set_state drops
+    plant.set_state(x)
+    assert plant.sample().spring_encoder_counts == counts(0.045) != counts(0.05)
+    plant.reset()
+    assert plant.sample().spring_encoder_counts == 0.0
+    assert counts(w / 2) != 0.0  # what a stale reading of 0.045 rad would read
+
+
+def test_play_batch_run_equals_stepping() -> None:
+    """With the play on, a batch run and the same inputs stepped one period at a time give
+    the same spring counts (the sensor memory is carried by both paths)."""
+    p = load_profile('as_built', {'sensors.spring_encoder_play_rad': 0.004,
+                                  'output.mode': 'pendulum'})
+    sp = 0.6 * np.sin(np.linspace(0.0, 6.0 * math.pi, 600))
+    a = Plant(p)
+    raw, _ = a.run(sp)
+    b = Plant(p)
+    stepped = np.array([b.step(v, True) for v in sp])
+    assert np.array_equal(raw, stepped)
+    c = Plant(p.with_overrides({'sensors.spring_encoder_play_rad': 0.0}))
+    raw0, _ = c.run(sp)
+    assert np.any(raw0[:, 1] != raw[:, 1])
+    assert np.array_equal(np.delete(raw0, 1, axis=1), np.delete(raw, 1, axis=1))
 
 
 def test_extra_line_volume_and_gain_error_enter_the_kernel() -> None:
@@ -136,6 +230,7 @@ def test_all_off_kernel_is_unchanged_by_the_new_entries() -> None:
     base = load_profile('thesis_bench')
     off = base.with_overrides({'pump.orifice_leakage_fraction': 0.0, 'spring.backlash_rad': 0.0,
                                'sensors.spring_encoder_deadband_rad': 0.0,
+                               'sensors.spring_encoder_play_rad': 0.0,
                                'lines.extra_volume_m3': 0.0, 'amplifier.gain_error': 1.0,
                                'amplifier.transport_delay_s': 0.0})
     assert np.array_equal(base.kernel, off.kernel)
