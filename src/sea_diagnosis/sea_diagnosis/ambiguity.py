@@ -2,9 +2,10 @@
 
 When candidates explain the same held-out residual about equally (entrained air, hose
 compliance and friction all slow the pressure build-up; backlash, a softer spring and a
-sensor dead band all change the torque near zero deflection), the diagnosis reports the
-*set* and proposes an experiment from :mod:`sea_experiments.experiments.separating`
-that the sequencer can run.  What the experiments show is documented there.
+sensor dead band or play all change the spring-torque reading against the load cell),
+the diagnosis reports the *set* and proposes an experiment from
+:mod:`sea_experiments.experiments.separating` that the sequencer can run.  What the
+experiments show is documented there.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ HYDRAULIC = frozenset({'entrained_air', 'hose_compliance', 'actuator_friction', 
                        'friction_stribeck', 'pump_leakage', 'orifice_leakage',
                        'pump_mechanical_efficiency', 'pump_displacement',
                        'actuator_displacement'})
-NEAR_ZERO = frozenset({'spring_backlash', 'spring_stiffness', 'sensor_deadband',
+NEAR_ZERO = frozenset({'spring_backlash', 'spring_stiffness', 'sensor_deadband', 'sensor_play',
                        'sensor_resolution', 'spring_softening', 'spring_hysteresis'})
 DYNAMIC = frozenset({'transport_delay', 'current_loop_lag', 'amplifier_gain'})
 
@@ -29,8 +30,11 @@ SEPARATING: tuple[tuple[frozenset[str], str, dict, str], ...] = (
      'between ΔP and the spring'),
     (NEAR_ZERO, 'slow_triangle', {'amplitude_nm': 15.0, 'period_s': 8.0, 'cycles': 2},
      'a slow triangle through zero deflection: backlash is a flat of the load cell around '
-     'zero, a dead band a flat of the spring-torque reading only, a wrong stiffness a '
-     'constant ratio everywhere, hysteresis a loop that widens with deflection'),
+     'zero, a dead band a flat of the spring-torque reading only, around zero; a sensor '
+     'play a flat of the spring-torque reading after every reversal, wherever it happens '
+     '(the load cell moves by k x width meanwhile: a loop of constant width with vertical '
+     'ends), a wrong stiffness a constant ratio everywhere, hysteresis a loop that widens '
+     'with deflection and has sloped ends'),
     (DYNAMIC, 'multisine', {'f_min_hz': 0.5, 'f_max_hz': 20.0, 'n_lines': 20},
      'a broad multisine: a delay gives a phase lag growing linearly with frequency and no '
      'gain change, a current-loop lag a first-order phase and gain roll-off, a gain error '

@@ -32,6 +32,7 @@ amplifier_gain         true / datasheet amplifier gain (-)    0.5-1.5      linea
 current_loop_lag       current-loop bandwidth (Hz)            5-3000       log
 pump_mechanical_eff.   pump mechanical efficiency (-)         0.3-0.995    linear
 friction_stribeck      x vane Stribeck velocity (-)           0.1-10       log
+sensor_play            rotation-sensor play, width (rad)      2e-4-0.05    log
 =====================  =====================================  ===========  ======
 
 Choices (documented in ``docs/diagnosis.md``): the leakage candidate keeps the pump's
@@ -315,6 +316,11 @@ def _deadband(base: PlantParams, v: Sequence[float], ctx: CandidateContext
     return {'sensors.spring_encoder_deadband_rad': v[0]}, 0
 
 
+def _play(base: PlantParams, v: Sequence[float], ctx: CandidateContext
+          ) -> tuple[dict[str, Any], int]:
+    return {'sensors.spring_encoder_play_rad': v[0]}, 0
+
+
 def _gain(base: PlantParams, v: Sequence[float], ctx: CandidateContext
           ) -> tuple[dict[str, Any], int]:
     return {'amplifier.gain_error': base['amplifier.gain_error'] * v[0]}, 0
@@ -437,6 +443,14 @@ CANDIDATES: dict[str, Candidate] = {c.name: c for c in (
                         'factor on the vane Stribeck (breakaway) velocity'),),
               _stribeck, 'vane friction whose breakaway hump is wider or narrower in speed '
               '(presliding freedom): the low-speed loss at small amplitudes'),
+    # the dead band's other form: a play (hysteretic) rather than a zero zone
+    Candidate('sensor_play', 'rotation-sensor play (hysteretic dead band)', 'effect',
+              (ParamDef('play_rad', 'rad', 2e-4, 0.05, 'log', 0.0,
+                        'total width of the play of the spring rotation sensor'),),
+              _play, 'spring rotation sensor with play: after each reversal the spring-torque '
+              'reading stays flat for the width of deflection travel, then lags it by half '
+              'the width, anywhere in the range (a zero-zone dead band is flat around zero '
+              'only; coupling backlash flattens the load cell too)'),
 )}
 """The candidate library by name."""
 
@@ -479,6 +493,8 @@ def nominal_values(candidate: Candidate, base: PlantParams, ctx: CandidateContex
         return (float(base['spring.backlash_rad']),)
     if candidate.name == 'sensor_deadband':
         return (float(base['sensors.spring_encoder_deadband_rad']),)
+    if candidate.name == 'sensor_play':
+        return (float(base['sensors.spring_encoder_play_rad']),)
     if candidate.name == 'sensor_resolution':
         counts = float(base['sensors.spring_encoder_counts_per_rev'])
         return (2.0 * math.pi * ctx.spring_calibration_nm_per_rad / counts,)

@@ -240,6 +240,9 @@ def _draw_effect(name: str, rng: np.random.Generator, nominal: PlantParams, form
     if name == 'sensor_deadband':
         band = _log_uniform(rng, 0.002, 0.01)
         return TrueEffect(name, band), {'sensors.spring_encoder_deadband_rad': band}, 0, ''
+    if name == 'sensor_play':
+        width = _log_uniform(rng, 0.004, 0.02)
+        return TrueEffect(name, width), {'sensors.spring_encoder_play_rad': width}, 0, ''
     if name == 'amplifier_gain':
         gain = rng.uniform(0.75, 0.92) if rng.random() < 0.5 else rng.uniform(1.08, 1.25)
         return (TrueEffect(name, gain), {'amplifier.gain_error': v['amplifier.gain_error'] * gain},
@@ -733,7 +736,8 @@ def other_cases() -> list[Case]:
     candidate's parameter (leakage: the volumetric efficiency at 40 bar and 188 rad/s;
     friction: the factor on every level; air: the free fraction at 1 atm; stiffness: true /
     calibrated; hysteresis: the Dahl band, N·m; delay: periods; backlash: the total play,
-    rad; amplifier gain: the factor; current loop: its bandwidth, Hz).  The leakage is
+    rad; sensor dead band: the total width of its play, rad; amplifier gain: the factor;
+    current loop: its bandwidth, Hz).  The leakage is
     named truly by either leakage law of the library (:attr:`TrueEffect.alternatives`).
     An effect whose candidate (by the name given here) is not in the library is out of
     library: the current clip always (no candidate has a clip); dead band, hose
@@ -763,8 +767,8 @@ def other_cases() -> list[Case]:
          'set point 5 ms late'),
     ]
     ool: list[tuple[str, dict[str, Any], str, str]] = [
-        ('o_deadband', {'spring_deadband_rad': 1.0 / k_cal}, 'sensor_deadband',
-         'rotation-sensor dead band of 1 N·m of spring torque'),
+        ('o_deadband', {'spring_deadband_rad': 1.0 / k_cal}, 'sensor_play',
+         'rotation-sensor dead band (a play) of 1 N·m of spring torque'),
         ('o_hose_compliance', {'hose_bulk_modulus_pa': 3.0e8}, 'hose_compliance',
          'rubber hose: line compliance about doubled'),
         ('o_backlash', {'backlash_rad': 0.01}, 'spring_backlash',
@@ -787,11 +791,16 @@ def other_cases() -> list[Case]:
         cases.append(Case(name, 'single', effects, over, delay, next(seeds), note, 'other'))
     # comparable true values of the effects the library has a candidate for (else NaN):
     # backlash as total play (the emulator's dead zone of backlash_rad, as the candidate's);
-    # amplifier gain as the factor on the healthy gain; current loop as its bandwidth
-    comparable = {'spring_backlash': 0.01, 'amplifier_gain': 0.85, 'current_loop_lag': 12.0}
+    # amplifier gain as the factor on the healthy gain; current loop as its bandwidth; the
+    # sensor's dead band as the total width of its play (the emulator's band is one),
+    # truly named by the zero-zone dead band too (the same sensor fault in the other law)
+    comparable = {'spring_backlash': 0.01, 'amplifier_gain': 0.85, 'current_loop_lag': 12.0,
+                  'sensor_play': 1.0 / k_cal}
+    also = {'sensor_play': tuple(n for n in ('sensor_deadband',) if n in EFFECTS)}
     for name, over, cand, note in ool:
         in_lib = cand in EFFECTS
-        effects = (TrueEffect(cand, comparable.get(cand, nan), False),) if in_lib else ()
+        effects = ((TrueEffect(cand, comparable.get(cand, nan), False, also.get(cand, ())),)
+                   if in_lib else ())
         cases.append(Case(name, 'single' if in_lib else 'out_of_library', effects, over, 0,
                           next(seeds), note, 'other'))
     leak_air = {**_leak(4.0), 'air_fraction': 0.02}
@@ -804,8 +813,8 @@ def other_cases() -> list[Case]:
     effects = [_leak_effect(5.0),
                TrueEffect('entrained_air', 0.02, False),
                TrueEffect('actuator_friction', 10.0, False)]
-    if 'sensor_deadband' in EFFECTS:
-        effects.append(TrueEffect('sensor_deadband', nan, False))
+    if 'sensor_play' in EFFECTS:
+        effects.append(TrueEffect('sensor_play', 1.0 / k_cal, False, also['sensor_play']))
     cases.append(Case('o_thesis_like', 'combination', tuple(effects), thesis, 0, next(seeds),
                       'leakage x 5, air 2 %, vane friction x 10, sensor dead band 1 N·m',
                       'other'))

@@ -14,9 +14,10 @@ staircase and back down, each level held.  What it separates:
 ``slow_triangle`` — closed loop on the fixed end: a slow triangle of torque reference
 through zero, ``±amplitude_nm``.  What it separates: backlash in the spring coupling
 (a flat of the load cell against the deflection around zero), a rotation-sensor dead
-band (the spring-torque reading flat around zero while the load cell moves), a wrong
-stiffness (a constant ratio everywhere) and friction (a loop whose width does not
-depend on the deflection).
+band (the spring-torque reading flat around zero while the load cell moves), a sensor
+play (the reading flat after every reversal, wherever it happens, while the load cell
+moves by ``k`` x the width), a wrong stiffness (a constant ratio everywhere) and friction
+(a loop whose width does not depend on the deflection).
 """
 
 from __future__ import annotations
