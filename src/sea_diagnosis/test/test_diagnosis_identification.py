@@ -95,3 +95,25 @@ def test_cli_on_bags_names_actuator_friction(tmp_path) -> None:
     assert report['selected'][0]['values'][0] == pytest.approx(6.0, rel=0.25)
     assert 'Where the gap lies' in md and 'actuator' in md
     assert (tmp_path / 'report' / report['figures'][0]).is_file()
+
+
+SENSOR_CANDIDATES = ('sensor_play', 'sensor_deadband', 'spring_backlash', 'spring_hysteresis',
+                     'spring_stiffness', 'actuator_friction')
+
+
+def test_withheld_sensor_play_is_named_before_its_look_alikes_with_its_width() -> None:
+    """A spring rotation sensor with a play of 0.01 rad (1.6 N·m at the spring): the play
+    is ranked and selected first among the sensor and spring look-alikes (zero-zone dead
+    band, coupling backlash, hysteresis, stiffness), its width within 25 %."""
+    case = Case('play', 'single', (TrueEffect('sensor_play', 0.01),),
+                {'sensors.spring_encoder_play_rad': 0.01}, noise_seed=14)
+    runs = generate_runs(case, plans=PLANS)
+    options = DiagnosisOptions(candidates=SENSOR_CANDIDATES, jobs=2, max_terms=2)
+    dg = diagnose(runs, 'as_built', train=[runs[0].label, runs[1].label], options=options,
+                  keep_signals=False)
+    scores = score_case(case, dg)
+    assert dg.ranking[0].name == 'sensor_play'
+    assert dg.selected_names()[0] == 'sensor_play'
+    assert abs(scores['param_error']['sensor_play']) < 0.25
+    assert 'sensor_deadband' not in dg.selected_names()
+    assert 'spring_backlash' not in dg.selected_names()
