@@ -104,7 +104,8 @@ SENSOR_CANDIDATES = ('sensor_play', 'sensor_deadband', 'spring_backlash', 'sprin
 def test_withheld_sensor_play_is_named_before_its_look_alikes_with_its_width() -> None:
     """A spring rotation sensor with a play of 0.01 rad (1.6 N·m at the spring): the play
     is ranked and selected first among the sensor and spring look-alikes (zero-zone dead
-    band, coupling backlash, hysteresis, stiffness), its width within 25 %."""
+    band, coupling backlash, hysteresis, stiffness), its width within 25 %, and it removes
+    most of the held-out gap."""
     case = Case('play', 'single', (TrueEffect('sensor_play', 0.01),),
                 {'sensors.spring_encoder_play_rad': 0.01}, noise_seed=14)
     runs = generate_runs(case, plans=PLANS)
@@ -115,5 +116,6 @@ def test_withheld_sensor_play_is_named_before_its_look_alikes_with_its_width() -
     assert dg.ranking[0].name == 'sensor_play'
     assert dg.selected_names()[0] == 'sensor_play'
     assert abs(scores['param_error']['sensor_play']) < 0.25
+    assert scores['held_gap_removed_true'] >= 0.7
     assert 'sensor_deadband' not in dg.selected_names()
     assert 'spring_backlash' not in dg.selected_names()
