@@ -91,3 +91,22 @@ def test_recorded_node_descriptions_configure_the_same_run() -> None:
     assert recorded.key == setup.key
     np.testing.assert_array_equal(simulate(recorded, plant)['motor_command_nm'],
                                   simulate(setup, plant)['motor_command_nm'])
+
+
+def test_compiled_loop_carries_the_sensor_play_as_the_offline_runner() -> None:
+    """Closed loop on the spring torque with a rotation-sensor play of 0.02 rad (3.2 N·m): the
+    compiled loop keeps the play's reading as the plant object does (every calibrated
+    signal as run_plan gives it), and the play changes the run (the model without it
+    reads the spring torque two counts or more off)."""
+    from sea_plant_sim.params import load_profile
+
+    over = {'sensors.spring_encoder_play_rad': 0.02}
+    plan = build_plan(*PLANS['pd_ff'])
+    record = run_plan(plan, bench.bench_plant('thesis_bench', plan, over))
+    run = from_record(record)
+    sim = simulate(run.setup, model_for(run, load_profile('thesis_bench', over)), noise=True)
+    for sig in SIGNALS:
+        scale = max(1.0, float(np.max(np.abs(record[sig]))))
+        assert np.max(np.abs(sim[sig] - record[sig])) <= 1e-9 * scale, sig
+    without = simulate(run.setup, model_for(run, load_thesis_bench()), noise=True)
+    assert np.max(np.abs(without['spring_torque_nm'] - record['spring_torque_nm'])) >= 2.0
