@@ -9,7 +9,8 @@ Measured in one run, on this machine, with whatever else it is doing:
   boundary): samples/s, late samples and overruns, the share of samples answered
   within one period, sample -> raw command latency median / p99 / max, late and
   missing answers; from ``hw_driver``'s: missed periods and faults (watchdog trips);
-  from ``/proc``: the CPU time per control period of each bench process.
+  from ``/proc``: the CPU time per control period of each bench process, and the CPU time
+  a hypervisor took from the machine during the run (``steal``; 0 on bare metal).
 * **lockstep**: cycles/s (control periods per wall second while the plan runs) of
   the same graph with the recorder and without it (``record:=false``);
 * **floor**: an empty 4-hop cycle through three processes (stand-ins for plant,
@@ -167,6 +168,16 @@ def _cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
+def _steal_s() -> float:
+    """CPU time the hypervisor took from this machine's CPUs so far (``steal`` of
+    ``/proc/stat``), s: a virtual machine's vCPUs that did not run while they had work."""
+    try:
+        fields = Path('/proc/stat').read_text().split('\n', 1)[0].split()
+    except OSError:
+        return float('nan')
+    return int(fields[8]) / os.sysconf('SC_CLK_TCK') if len(fields) > 8 else float('nan')
+
+
 def _bench_cpu(graph: Graph) -> dict[str, float]:
     """CPU time so far of each bench process (not the sequencer), s."""
     return {name: _cpu_s(node.process.pid) for name, node in graph.nodes.items()
@@ -195,8 +206,9 @@ def run_realtime(variant: Variant, rate_hz: float, duration_s: float,
             'sea/plant_sim', {}))
         cpu0, samples0 = _bench_cpu(graph), _number(
             watcher.status.get('sea/plant_sim', {}), 'samples')
+        steal0 = _steal_s()
         watcher.spin_for(duration_s + 60.0, until=lambda: not seq.alive())
-        cpu1 = _bench_cpu(graph)
+        cpu1, steal1 = _bench_cpu(graph), _steal_s()
         wall = time.monotonic() - t0
         plant = dict(watcher.status.get('sea/plant_sim', {}))
         driver = dict(watcher.status.get('sea/hw_driver', {}))
@@ -208,6 +220,7 @@ def run_realtime(variant: Variant, rate_hz: float, duration_s: float,
     return {
         **cpu_us,
         'wall_s': wall,
+        'steal_ms': (steal1 - steal0) * 1e3,
         'status': status,
         'samples_per_s': _number(plant, 'sample_rate_hz'),
         'samples': _number(plant, 'samples'),
@@ -351,7 +364,8 @@ def _show_realtime(name: str, r: Mapping[str, Any]) -> None:
            if k.startswith('cpu_us_per_period_')}
     if cpu:
         print(f'realtime {name:10s} CPU per period: ' + ', '.join(
-            f'{k} {v:.0f} us' for k, v in cpu.items()), flush=True)
+            f'{k} {v:.0f} us' for k, v in cpu.items())
+            + f"; VM steal {r['steal_ms']:.0f} ms over the run", flush=True)
     if not r['answered'] > 0:  # plant_sim counts answers within 100 periods only
         print(f"realtime {name:10s} {r['samples_per_s']:8.1f} samples/s  NO sample answered "
               f"within 100 periods; late samples {r['samples_late']:.0f}, overruns "
