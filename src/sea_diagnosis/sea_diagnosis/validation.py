@@ -354,6 +354,9 @@ def _delayed_record(plan: ExperimentPlan, params: PlantParams, driver: dict, con
     sig['motor_torque_nm'] = sim['motor_torque_nm'].copy()
     sig['setpoint_v'] = sim['setpoint_v'].copy()
     sig['enable'] = np.ones(n)
+    # each answer acted in its own period (the delay is the plant's, after the driver):
+    # left NaN, a replay would read every period as unanswered and apply no command
+    sig['answer_delay_periods'] = np.zeros(n)
     sig['external_torque_nm'] = setup.external_torque_nm.copy()
     sig['grf_horizontal_n'] = setup.grf_horizontal_n.copy()
     sig['grf_vertical_n'] = setup.grf_vertical_n.copy()

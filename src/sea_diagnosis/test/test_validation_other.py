@@ -49,3 +49,26 @@ def test_calibrated_profile_round_trips(tmp_path) -> None:
     assert back.values == model.values
     assert back['pump.volumetric_efficiency'] == 0.71
     assert back.values != load_profile('as_built').values
+
+
+def test_an_exact_form_delay_case_replays_on_its_true_model() -> None:
+    """The exact-form delay bench (its record built apart from the offline runner) is
+    reproduced by the re-simulation with the true delay, and misfits without it: the
+    record says every answer acted in its own period, so a replay applies the commands."""
+    from sea_diagnosis.runner import simulate
+    from sea_diagnosis.validation import NOMINAL, generate_runs
+    from sea_experiments import bench
+
+    case = Case('delay_4', 'single', (), {}, 4, 7)
+    (run,) = generate_runs(case, plans=PLANS)
+    assert run.setup.answer_delay_periods is None  # no period unanswered, none late
+    params = bench.bench_plant(NOMINAL, PLANS['open_loop'], {'sensors.seed': case.noise_seed})
+    bench_angle = np.asarray(run.signals['actuator_angle_rad'])
+    assert np.ptp(bench_angle) > 0.01  # the sines moved the vane
+    misfit = {}
+    for delay in (0, 4):
+        sim = simulate(run.setup, params, delay_periods=delay)
+        misfit[delay] = float(np.sqrt(np.mean((sim['actuator_angle_rad'] - bench_angle) ** 2)))
+    # the same model and noise seed: exact with the true delay; 4 ms off shows
+    assert misfit[4] < 1e-6 * np.ptp(bench_angle), misfit
+    assert misfit[0] > 2e-3 * np.ptp(bench_angle), misfit
