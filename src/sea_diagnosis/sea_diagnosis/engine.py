@@ -19,12 +19,17 @@ YAML plus overrides) and returns a :class:`Diagnosis`:
    screened points seed the full fit (none is simulated twice).  Each candidate kept is
    fitted on the training runs (:mod:`.fitting`), then evaluated on the held-out runs:
    gap before/after (excess cost, load-cell NRMSE, RMS gain error, phase error).
-   Ranked by the share of the held-out gap they remove.
+   Ranked by the share of the held-out gap they remove, or of the training gap when
+   the held-out runs show no gap left to explain: the worst within ``gap_tol``, or,
+   against a model with a floor, their mean within the floor's tolerance (the form gap
+   the calibration leaves is no change of the bench; an effect that the held-out
+   experiments barely excite is then judged where it shows).
 4. **Forward selection.**  The best candidate that earns its place is added: ``ΔBIC <=
    -bic_threshold`` on the training runs *and* at least ``min_step_gain`` of the
-   current held-out gap removed.  The remaining candidates are refitted on top of the
-   new model, and so on (at most ``max_terms``).  After each addition all selected
-   terms are refitted together (one Jacobi pass).  When no single candidate earns its
+   current gap removed (held-out, or training as in the ranking).  The remaining
+   candidates are refitted on top of the new model, and so on (at most
+   ``max_terms``).  After each addition all selected terms are refitted together (one
+   Jacobi pass).  When no single candidate earns its
    place, *pairs* are tried (complementary effects: one mends the training runs, the
    other the held-out ones, and neither passes both tests alone).  When nothing more is
    added, a *swap pass* tries the plausible candidates in the place of each selected
@@ -109,7 +114,7 @@ from .runner import simulate
 
 __all__ = ['AMBIGUOUS', 'EXPLAINED', 'NO_CHANGE', 'NO_GAP', 'PARTIAL', 'UNEXPLAINED',
            'CandidateFit', 'floor_verdict', 'Diagnosis', 'DiagnosisOptions', 'diagnose',
-           'drop_one_check', 'split_runs']
+           'drop_one_check', 'gap_left', 'split_runs']
 
 SIGNALS = [c[0] for c in CHAIN]
 COMPONENT_STAGE = cand_lib.COMPONENTS + ('spring_stiffness',)
@@ -344,6 +349,20 @@ class Diagnosis:
                 'healthy_bench_vs_today': today}
 
 
+def gap_left(evaluation: Evaluation, labels: Sequence[str], gap_tol: float,
+             floor: tuple[float, float] | None = None) -> bool:
+    """Whether the runs ``labels`` show a gap left to explain under ``evaluation``.
+
+    Against a floor ``(floor, tolerance)``: their mean overall excess NRMSE above
+    ``floor + tolerance`` (the change since the calibration; the form gap the
+    calibration leaves is no gap of today's bench).  Without one: the worst run above
+    ``gap_tol``.
+    """
+    if floor is not None:
+        return evaluation.mean_overall_excess_nrmse(labels) > floor[0] + floor[1]
+    return evaluation.overall_excess_nrmse(labels) > gap_tol
+
+
 def _share(before: float | None, after: float | None, floor: float, tol: float
            ) -> float | None:
     """Share of the change since calibration removed, ``(B - A) / (B - F)``; None when
@@ -409,8 +428,22 @@ class _Context:
                 for r, c in zip(runs, cal)]
         self.cand_ctx = cand_lib.context_from(cal, defl, runs[0].setup.control_period_s)
         self.n_eff: list[float] = [1.0] * len(runs)
+        self.held_floor: tuple[float, float] | None = None
+        """``(floor, tolerance)`` of the held-out runs' experiments, when the model has a
+        floor (:meth:`held_shows_gap`)."""
         self._nominal_sims: dict[tuple, dict] = {}
         self._recent: OrderedDict[tuple, dict] = OrderedDict()
+
+    def held_shows_gap(self, evaluation: Evaluation) -> bool:
+        """Whether the held-out runs show a gap left to explain under ``evaluation``.
+
+        Against a model with a floor the gap to explain is the change since the
+        calibration: the held-out mean above ``floor + tolerance`` (the form gap the
+        calibration leaves is no gap of today's bench).  Without one: the worst held-out
+        run above ``gap_tol``.  When it is False, a step ranks by the training runs.
+        """
+        return gap_left(evaluation, self.labels(self.held), self.options.gap_tol,
+                        self.held_floor)
 
     def anchor_nominal(self) -> Evaluation:
         """Anchor every run's comparison on the nominal model, set the effective sample
@@ -770,6 +803,7 @@ def diagnose(runs: Sequence[BenchRun], model: str | Path | PlantParams, *,
             floor_info['band_mismatch_hz'] = [floor.analysis_band_hz, f_c]
             say(f'floor measured in 0-{floor.analysis_band_hz:.0f} Hz, this diagnosis in '
                 f'0-{f_c:.0f} Hz: give --band {floor.analysis_band_hz:g} to compare alike')
+        ctx.held_floor = (f_val, f_tol)
         say(f'floor (model vs healthy bench): {f_val:.3f} ± {f_tol:.3f}')
     base = dict(model=str(model_name), calibration=calibration, floor=floor_info,
                 runs=run_info, train=tr_lab,
@@ -884,7 +918,7 @@ def _forward_selection(pool: _Pool, ctx: _Context, opts: DiagnosisOptions,
                                          screens[n].seen if n in screens else None)
                                         for n in to_fit],
                             _reporter(say, len(to_fit)))
-            held_significant = current_eval.overall_excess_nrmse(held_lab) > opts.gap_tol
+            held_significant = ctx.held_shows_gap(current_eval)
 
             def gain(f: CandidateFit, sig: bool = held_significant) -> float:
                 return f.held_gap_removed if sig else f.train_gap_removed
@@ -1010,7 +1044,8 @@ def drop_one_figures(ctx: _Context, opts: DiagnosisOptions, terms: Terms) -> lis
 
     For each term: the gap of the model without it (its other terms kept at their joint
     values) against the model with all, on the held-out runs (on the training runs when
-    the held-out gap without it is within ``gap_tol``, as a forward step ranks), as the
+    the held-out runs show no gap without it, :meth:`_Context.held_shows_gap`, as a
+    forward step ranks), as the
     share removed (:func:`_removed`), and the BIC of the model without it minus the
     final BIC.  ``passes``: share ``>= min_step_gain`` and ``ΔBIC >= bic_threshold``.
     """
@@ -1023,7 +1058,7 @@ def drop_one_figures(ctx: _Context, opts: DiagnosisOptions, terms: Terms) -> lis
         others = list(terms[:i]) + list(terms[i + 1:])
         without = ctx.evaluate(build_model(ctx.nominal, others, ctx.cand_ctx), all_idx,
                                lines=False)
-        on_held = without.overall_excess_nrmse(held_lab) > opts.gap_tol
+        on_held = ctx.held_shows_gap(without)
         lab = held_lab if on_held else tr_lab
         gain = _removed(without.excess(lab), full.excess(lab))
         d_bic = _bic(ctx, others) - bic_full
@@ -1212,16 +1247,18 @@ def _ambiguity(pool: _Pool, ctx: _Context, opts: DiagnosisOptions, terms: Terms,
     """Candidates that explain a selected term's residual about equally (module docstring
     of :mod:`.ambiguity`): fitted in the term's place with the other terms kept, each
     within ``bic_threshold`` of the final BIC and within :data:`AMBIGUITY_GAIN` of its
-    held-out gap removed."""
-    held_lab = ctx.labels(ctx.held)
+    gap removed: held-out, or training where the held-out runs show no gap without the
+    term (:meth:`_Context.held_shows_gap`, as the step that took it ranked)."""
+    held_lab, tr_lab = ctx.labels(ctx.held), ctx.labels(ctx.train)
+    all_idx = list(range(len(ctx.runs)))
     chosen = {n for n, _ in terms}
     plausible = [f.name for f in sorted(ranking, key=lambda f: f.delta_bic)
                  if f.delta_bic < 0.0 and f.name not in chosen][:6]
     if not plausible:
         return []
     bic_final = _bic(ctx, terms)
-    held_final = ctx.evaluate(build_model(ctx.nominal, terms, ctx.cand_ctx), ctx.held,
-                              lines=False).excess(held_lab)
+    final_eval = ctx.evaluate(build_model(ctx.nominal, terms, ctx.cand_ctx), all_idx,
+                              lines=False)
     controller = {}
     for r in ctx.runs:
         if r.setup.closed_loop:
@@ -1231,9 +1268,11 @@ def _ambiguity(pool: _Pool, ctx: _Context, opts: DiagnosisOptions, terms: Terms,
     out = []
     for i, (name, _) in enumerate(terms):
         others = tuple(terms[:i] + terms[i + 1:])
-        base_held = ctx.evaluate(build_model(ctx.nominal, list(others), ctx.cand_ctx),
-                                 ctx.held, lines=False).excess(held_lab)
-        removed_final = _removed(base_held, held_final)
+        base = ctx.evaluate(build_model(ctx.nominal, list(others), ctx.cand_ctx), all_idx,
+                            lines=False)
+        on_held = ctx.held_shows_gap(base)
+        lab = held_lab if on_held else tr_lab
+        removed_final = _removed(base.excess(lab), final_eval.excess(lab))
         if not others:
             fits = [f for f in ranking if f.name in plausible]
         else:
@@ -1241,17 +1280,19 @@ def _ambiguity(pool: _Pool, ctx: _Context, opts: DiagnosisOptions, terms: Terms,
             fits = pool.map(_fit_task, [(n, others, i) for n in plausible])
         rivals = []
         for f in fits:
-            removed = _removed(base_held, f.held.excess(held_lab))
+            removed = (_removed(base.excess(held_lab), f.held.excess(held_lab)) if on_held
+                       else f.train_gap_removed)
             if (f.bic - bic_final < opts.bic_threshold and removed >= opts.min_step_gain
                     and removed >= removed_final - AMBIGUITY_GAIN):
                 rivals.append({'name': f.name, 'delta_bic_vs_selected': f.bic - bic_final,
-                               'held_gap_removed': removed,
+                               'gap_removed': removed,
                                'estimate_text': ', '.join(e.text() for e in f.estimates),
                                'at_bound': any(e.at_bound for e in f.estimates)})
         if rivals:
             members = [name] + [r['name'] for r in rivals]
             say(f'ambiguity: {", ".join(members)} explain the residual about equally')
-            out.append({'term': name, 'members': members, 'held_gap_removed': removed_final,
+            out.append({'term': name, 'members': members, 'gap_removed': removed_final,
+                        'judged_on': 'held-out' if on_held else 'training',
                         'rivals': rivals,
                         'experiments': separating_experiments(members, controller)})
     return out

@@ -125,14 +125,16 @@ def diagnosis_markdown(dg: Diagnosis, figures: Sequence[str] = ()) -> str:
     md += [markdown_table(['gap', 'excess NRMSE, all compared signals', 'note'], rows), '']
     if dg.ambiguity:
         md += ['## Ambiguity', '',
-               'These candidates explain the same held-out residual about equally (BIC within '
-               f'{dg.options["bic_threshold"]:g}, held-out gap removed within 10 points): the '
+               'These candidates explain the same residual about equally (BIC within '
+               f'{dg.options["bic_threshold"]:g}, gap removed within 10 points: held-out, or '
+               'training where the held-out runs show no gap without the term): the '
                'runs cannot tell them apart, so no single one is named.', '']
         for a in dg.ambiguity:
+            on = a.get('judged_on', 'held-out')
             md += [f'- **{{{", ".join(a["members"])}}}** (selected term {a["term"]}, '
-                   f'{_pct(a["held_gap_removed"])} of its held-out gap removed); rivals: '
+                   f'{_pct(a["gap_removed"])} of its {on} gap removed); rivals: '
                    + '; '.join(f'{r["name"]} {r["estimate_text"]} (ΔBIC '
-                               f'{r["delta_bic_vs_selected"]:+.1f}, {_pct(r["held_gap_removed"])})'
+                               f'{r["delta_bic_vs_selected"]:+.1f}, {_pct(r["gap_removed"])})'
                                for r in a['rivals'])]
             for e in a['experiments']:
                 md += [f'  - separating experiment **{e["experiment"]}** '

@@ -15,6 +15,7 @@ from sea_diagnosis.engine import (
     DiagnosisOptions,
     Evaluation,
     _verdict,
+    gap_left,
 )
 
 
@@ -45,7 +46,7 @@ def test_term_at_its_bound_is_never_explained() -> None:
 
 def test_tied_candidates_give_an_ambiguity_set_with_a_separating_experiment() -> None:
     members = ['entrained_air', 'hose_compliance', 'actuator_friction']
-    amb = [{'term': 'entrained_air', 'members': members, 'held_gap_removed': 0.8,
+    amb = [{'term': 'entrained_air', 'members': members, 'gap_removed': 0.8,
             'rivals': [], 'experiments': separating_experiments(members)}]
     verdict, summary = _verdict(DiagnosisOptions(), _ev(0.04), _ev(1e-5), ['b'], ['a'],
                                 [_term('entrained_air', False)], RESIDUAL, False, amb)
@@ -126,3 +127,14 @@ def test_too_small_a_share_of_the_change_is_partially_explained() -> None:
     verdict, summary = _floor_verdict(0.080, 0.068, [_term('entrained_air', False)])
     assert verdict == PARTIAL
     assert 'less than 70 %' in summary
+
+
+def test_a_held_out_gap_at_the_floor_is_no_gap_left_to_rank_by() -> None:
+    """0.058 on the held-out runs: above the absolute 0.03, but within a 0.056 ± 0.013
+    floor, the form gap the calibration leaves; a forward step then ranks by the training
+    runs, where an effect the held-out experiments barely excite shows."""
+    held = _ev(0.058 ** 2)   # the comparisons hold excess costs (NRMSE squared)
+    assert gap_left(held, ['a', 'b'], 0.03)
+    assert not gap_left(held, ['a', 'b'], 0.03, (0.056, 0.013))
+    assert gap_left(_ev(0.075 ** 2), ['a', 'b'], 0.03, (0.056, 0.013))
+    assert not gap_left(_ev(0.02 ** 2), ['a', 'b'], 0.03)
