@@ -37,9 +37,9 @@ from scipy import signal as sp_signal
 from .data import BenchRun
 
 __all__ = [
-    'CHAIN', 'OBJECTIVE_WEIGHTS', 'PRIMARY', 'BenchReference', 'SignalGap', 'RunComparison',
-    'analysis_band_hz', 'band_limit', 'compare_run', 'effective_samples', 'model_signal',
-    'excited_frequencies_hz', 'noise_variance',
+    'CHAIN', 'OBJECTIVE_WEIGHTS', 'PRIMARY', 'SIGNALS', 'BenchReference', 'SignalGap',
+    'RunComparison', 'analysis_band_hz', 'band_limit', 'compare_run', 'effective_samples',
+    'model_signal', 'excited_frequencies_hz', 'noise_variance',
 ]
 
 CHAIN: tuple[tuple[str, str, str], ...] = (
@@ -51,6 +51,9 @@ CHAIN: tuple[tuple[str, str, str], ...] = (
     ('load_cell_torque_nm', 'load-cell torque', 'N·m'),
 )
 """The causal chain, in order: (signal, name, unit)."""
+
+SIGNALS: list[str] = [c[0] for c in CHAIN]
+"""The signals every comparison is made on (those of :data:`CHAIN`)."""
 
 OBJECTIVE_WEIGHTS: dict[str, float] = {
     'load_cell_torque_nm': 1.0,

@@ -97,9 +97,9 @@ from . import candidates as cand_lib
 from .ambiguity import separating_experiments
 from .candidates import Model, build_model, get_candidate, nominal_values
 from .compare import (
-    CHAIN,
     OBJECTIVE_WEIGHTS,
     PRIMARY,
+    SIGNALS,
     BenchReference,
     RunComparison,
     analysis_band_hz,
@@ -116,7 +116,6 @@ __all__ = ['AMBIGUOUS', 'EXPLAINED', 'NO_CHANGE', 'NO_GAP', 'PARTIAL', 'UNEXPLAI
            'CandidateFit', 'floor_verdict', 'Diagnosis', 'DiagnosisOptions', 'diagnose',
            'drop_one_check', 'gap_left', 'split_runs']
 
-SIGNALS = [c[0] for c in CHAIN]
 COMPONENT_STAGE = cand_lib.COMPONENTS + ('spring_stiffness',)
 """Candidates of the first stage with ``components_first``: the sizes a model of another
 design gets wrong (pump and vane displacement, spring stiffness)."""

@@ -50,7 +50,7 @@ import numpy as np
 
 from sea_plant_sim.params import PlantParams, profile_calibration
 
-from .compare import CHAIN, OBJECTIVE_WEIGHTS, BenchReference, analysis_band_hz
+from .compare import OBJECTIVE_WEIGHTS, SIGNALS, BenchReference, analysis_band_hz
 from .data import BenchRun, model_for
 from .errors import DiagnosisError
 from .runner import simulate
@@ -61,7 +61,6 @@ FLOOR_KEY = 'floor'
 """Key of the floor inside a profile's ``calibration`` section."""
 COVERAGE_SIGMA = 2.0
 """Standard deviations of the floor's scatter that the tolerance spans (about 95 %)."""
-SIGNALS = [c[0] for c in CHAIN]
 
 
 @dataclass(frozen=True)

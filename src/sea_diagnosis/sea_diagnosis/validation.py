@@ -53,7 +53,7 @@ from sea_msgs_py import contract
 from sea_plant_sim.params import PlantParams, load_profile
 
 from .candidates import EFFECTS
-from .compare import analysis_band_hz
+from .compare import SIGNALS, BenchReference, analysis_band_hz
 from .data import BenchRun, from_record, load_bag, setup_from_plan
 from .engine import (
     EXPLAINED,
@@ -550,9 +550,12 @@ def aggregate(results: Sequence[CaseResult]) -> dict[str, Any]:
     def rate(xs: Sequence[bool]) -> float | None:
         return float(np.mean(xs)) if xs else None
 
+    visible = [r for r in ident if r.scores.get('bench_change_visible', True)]
     return {
         'cases': len(results),
         'top1_rate': rate([r.scores['top1_correct'] for r in ident]),
+        'top1_rate_visible': rate([r.scores['top1_correct'] for r in visible]),
+        'change_not_visible': [r.case.name for r in ident if r not in visible],
         'top1_rate_single': rate([r.scores['top1_correct'] for r in ident
                                   if r.case.category == 'single']),
         'top1_rate_form': rate([r.scores['top1_correct'] for r in ident
@@ -623,6 +626,8 @@ def results_markdown(results: Sequence[CaseResult], agg: Mapping[str, Any], comm
              '| figure | value | goal |', '|---|---|---|',
              f'| cases | {agg["cases"]} | ≥ 24 |',
              f'| top-1 identification (single + form) | {_pct(agg["top1_rate"])} | ≥ 90 % |',
+             f'| … of the cases whose runs show the change (bench vs healthy bench > '
+             f'gap tolerance on a run) | {_pct(agg.get("top1_rate_visible"))} | |',
              f'| … single effects | {_pct(agg["top1_rate_single"])} | |',
              f'| … effect of another form | {_pct(agg["top1_rate_form"])} | |',
              f'| combinations: every true effect selected | '
@@ -645,7 +650,8 @@ def results_markdown(results: Sequence[CaseResult], agg: Mapping[str, Any], comm
                  f'{cat}: ' + ', '.join(f'{n} {v}' for v, n in sorted(c.items()))
                  for cat, c in agg.get('verdict_counts', {}).items()) + '.', '',
              '| case | category | drawn | verdict | selected | param. error | held-out gap '
-             'removed (true) | at bound | note |', '|---|---|---|---|---|---|---|---|---|']
+             'removed (true) | at bound | bench vs healthy bench (largest run) | note |',
+             '|---|---|---|---|---|---|---|---|---|---|']
     for r in results:
         drawn = ', '.join(f'{e.candidate} {e.value:.4g}' for e in r.case.effects) or (
             ', '.join(f'{k}={v:.4g}' for k, v in r.case.overrides.items()) or '—')
@@ -653,10 +659,14 @@ def results_markdown(results: Sequence[CaseResult], agg: Mapping[str, Any], comm
         perr_txt = ', '.join(f'{100 * v:+.1f} %' if v is not None else '—'
                              for v in perr.values()) or '—'
         rem = r.scores.get('held_gap_removed_true')
+        change = r.scores.get('bench_change')
+        change_txt = (f'{max(change.values()):.3f}' + (
+            '' if r.scores.get('bench_change_visible') else ' (not visible)')
+            if change else '—')
         lines.append(f'| {r.case.name} | {r.case.category} | {drawn} | {r.verdict} | '
                      f'{" + ".join(r.selected) or "—"} | {perr_txt} | {_pct(rem)} | '
                      f'{", ".join(r.scores.get("at_bound_terms", [])) or "—"} | '
-                     f'{r.case.note} |')
+                     f'{change_txt} | {r.case.note} |')
     return '\n'.join(lines) + '\n'
 
 
@@ -694,6 +704,57 @@ NOMINAL_DP_PA = 40e5
 compared with the candidate's volumetric efficiency."""
 HEALTHY_SEED = 9
 """Noise seed of the other bench's healthy reference runs (the calibration's bags)."""
+
+
+REPEAT_SEED = 10
+"""Noise seed of a second healthy run set: the scatter of a repeat (:func:`bench_change`)."""
+
+
+def bench_change(runs: Sequence[BenchRun], healthy: Sequence[BenchRun],
+                 repeat: Sequence[BenchRun], f_c_hz: float) -> dict[str, float]:
+    """How far a case's runs lie from the healthy bench's, experiment by experiment.
+
+    The harness's measure of what the experiments can see, with no model in it: each run
+    is compared with the healthy run of the same experiment as if that were the model
+    (the diagnosis's figures, :mod:`.compare`), and a healthy repeat (another noise
+    seed) gives what noise alone leaves.  The change is ``sqrt(max(0, E^2 - E_rep^2))``
+    of the overall excess NRMSE; the exact-form harness's counterpart is the gap against
+    the true model ("no significant gap on any run").
+    """
+    def one(run: BenchRun, ref_run: BenchRun) -> float:
+        ref = BenchReference(run, f_c_hz, SIGNALS)
+        model = {s: np.asarray(ref_run.signals[s], dtype=float) for s in SIGNALS
+                 if s != 'dp_pa'}
+        model['pressure_a_pa'] = np.asarray(ref_run.signals['dp_pa'], dtype=float)
+        model['pressure_b_pa'] = np.zeros_like(model['pressure_a_pa'])
+        ref.anchor(model)
+        return ref.compare(model).excess_cost
+
+    by_exp = {r.experiment: r for r in healthy}
+    rep = {r.experiment: r for r in repeat}
+    out = {}
+    for run in runs:
+        base = by_exp.get(run.experiment)
+        if base is None or run.experiment not in rep:
+            continue
+        out[run.experiment] = math.sqrt(max(0.0, one(run, base) - one(rep[run.experiment],
+                                                                      base)))
+    return out
+
+
+_HEALTHY_SETS: dict[tuple[str, ...], tuple[list[BenchRun], list[BenchRun]]] = {}
+
+
+def healthy_and_repeat(plans: Mapping[str, ExperimentPlan]
+                       ) -> tuple[list[BenchRun], list[BenchRun]]:
+    """The other bench's healthy runs (:data:`HEALTHY_SEED`) and a healthy repeat
+    (:data:`REPEAT_SEED`), generated once per process (deterministic)."""
+    key = tuple(plans)
+    if key not in _HEALTHY_SETS:
+        _HEALTHY_SETS[key] = tuple(generate_other_runs(
+            Case(f'o_healthy_{seed}', 'control', (), {}, 0, seed, 'healthy', 'other'),
+            plans=plans) for seed in (HEALTHY_SEED, REPEAT_SEED))
+    return _HEALTHY_SETS[key]
 
 
 def _eta_v(changes: Mapping[str, Any]) -> float:
@@ -1020,6 +1081,11 @@ def run_other_case(case: Case, calibration: Calibration, *,
     dg = diagnose(runs, calibration.model, train=train, options=options,
                   floor=calibration.floor)
     scores = score_case(case, dg, runs[0].setup.control_period_s * 1e3)
+    change = bench_change(runs, *healthy_and_repeat(plans), analysis_band_hz(runs))
+    scores['bench_change'] = change
+    # what the experiments can see at all (not the diagnosis's doing): a change no
+    # larger than the diagnosis's gap tolerance on every run is not scored as a miss
+    scores['bench_change_visible'] = max(change.values(), default=0.0) > dg.options['gap_tol']
     before = scores['held_gap_before']
     removed = scores.get('held_gap_removed_true')
     if dg.floor is not None:

@@ -6,7 +6,14 @@ from __future__ import annotations
 import numpy as np
 
 from sea_bag.record_bag import from_bag
-from sea_diagnosis.validation import Case, generate_other_runs, other_cases
+from sea_diagnosis.compare import analysis_band_hz
+from sea_diagnosis.validation import (
+    Case,
+    bench_change,
+    generate_other_runs,
+    healthy_and_repeat,
+    other_cases,
+)
 from sea_experiments.experiments import build_plan
 
 PLANS = {'open_loop': build_plan('open_loop_sines', {
@@ -72,3 +79,18 @@ def test_an_exact_form_delay_case_replays_on_its_true_model() -> None:
     # the same model and noise seed: exact with the true delay; 4 ms off shows
     assert misfit[4] < 1e-6 * np.ptp(bench_angle), misfit
     assert misfit[0] > 2e-3 * np.ptp(bench_angle), misfit
+
+
+def test_bench_change_sees_a_stiffer_spring_and_not_a_third_healthy_seed() -> None:
+    """Bench against healthy bench, no model: the softening spring at 0.85 of its
+    stiffness changes the run far beyond the diagnosis's 0.03 tolerance; a healthy run of a
+    third noise seed stays within it (the healthy repeat takes the noise out)."""
+    healthy, repeat = healthy_and_repeat(PLANS)
+    soft = next(c for c in other_cases() if c.name == 'o_stiffness_085')
+    third = Case('healthy_3', 'control', (), {}, 0, 33, '', 'other')
+    f_c = analysis_band_hz(healthy)
+    changed = bench_change(generate_other_runs(soft, plans=PLANS), healthy, repeat, f_c)
+    noise = bench_change(generate_other_runs(third, plans=PLANS), healthy, repeat, f_c)
+    assert set(changed) == {healthy[0].experiment}
+    assert changed[healthy[0].experiment] > 0.1
+    assert noise[healthy[0].experiment] < 0.03
