@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-__all__ = ['SEPARATING', 'separating_experiments']
+__all__ = ['SEPARATING', 'experiments_that_excite', 'separating_experiments']
 
 HYDRAULIC = frozenset({'entrained_air', 'hose_compliance', 'actuator_friction', 'pump_friction',
                        'friction_stribeck', 'pump_leakage', 'orifice_leakage',
@@ -51,11 +51,24 @@ def separating_experiments(members: Sequence[str],
     law and gains of the runs diagnosed), ``separates`` (the members it covers), ``why``
     and ``command`` (a sequencer invocation).
     """
-    out = []
     members = list(members)
+    return _entries(members, controller,
+                    lambda hit: len(hit) >= 2 or len(members) > len(hit))
+
+
+def experiments_that_excite(names: Sequence[str], controller: dict | None = None
+                            ) -> list[dict]:
+    """The experiments of the groups ``names`` belong to (entries as
+    :func:`separating_experiments`): what to run when the diagnosed runs cannot see a
+    candidate at all (the blind spots of a diagnosis)."""
+    return _entries(list(names), controller, lambda hit: True)
+
+
+def _entries(members: list[str], controller: dict | None, wanted) -> list[dict]:
+    out = []
     for group, name, params, why in SEPARATING:
         hit = [m for m in members if m in group]
-        if len(hit) >= 1 and (len(hit) >= 2 or len(members) > len(hit)):
+        if hit and wanted(hit):
             out.append({'experiment': name, 'params': {**params, **(controller or {})},
                         'separates': hit, 'why': why,
                         'command': 'ros2 run sea_experiments sequencer --ros-args '

@@ -231,6 +231,27 @@ class BenchReference:
                              excess_cost / max(wsum, 1e-30))
 
 
+    def difference(self, model_a: Mapping[str, np.ndarray], model_b: Mapping[str, np.ndarray],
+                   weights: Mapping[str, float] = OBJECTIVE_WEIGHTS) -> float:
+        """How far two simulations of this run lie apart, on the excess-NRMSE scale.
+
+        The weighted mean of the band-limited squared differences, each normalised as in
+        :meth:`compare` (so an effect that moves a model by this much adds about this much
+        excess NRMSE to its gap), square-rooted.  No bench and no noise enter it.
+        """
+        n = self.run.setup.n
+        total = wsum = 0.0
+        for s in self.names:
+            w = weights.get(s, 0.0)
+            if w <= 0.0:
+                continue
+            d = band_limit(model_signal(model_a, s, n) - model_signal(model_b, s, n),
+                           self.f_c_hz, self.fs_hz)
+            total += w * float(np.mean(d * d)) / self.var[s]
+            wsum += w
+        return float(np.sqrt(total / max(wsum, 1e-30)))
+
+
 def model_signal(model: Mapping[str, np.ndarray], name: str, n: int) -> np.ndarray:
     """Signal ``name`` of a simulation (``dp_pa`` = A - B), first ``n`` samples."""
     if name == 'dp_pa':

@@ -94,7 +94,7 @@ from sea_msgs_py.params import ParameterError
 from sea_plant_sim.params import PlantParams, load_profile, profile_calibration
 
 from . import candidates as cand_lib
-from .ambiguity import separating_experiments
+from .ambiguity import experiments_that_excite, separating_experiments
 from .candidates import Model, build_model, get_candidate, nominal_values
 from .compare import (
     OBJECTIVE_WEIGHTS,
@@ -113,8 +113,8 @@ from .locate import RunLocation, locate_run, residual_band
 from .runner import simulate
 
 __all__ = ['AMBIGUOUS', 'EXPLAINED', 'NO_CHANGE', 'NO_GAP', 'PARTIAL', 'UNEXPLAINED',
-           'CandidateFit', 'floor_verdict', 'Diagnosis', 'DiagnosisOptions', 'diagnose',
-           'drop_one_check', 'gap_left', 'split_runs']
+           'CandidateFit', 'floor_verdict', 'Diagnosis', 'DiagnosisOptions', 'detection_limits',
+           'diagnose', 'drop_one_check', 'gap_left', 'split_runs']
 
 COMPONENT_STAGE = cand_lib.COMPONENTS + ('spring_stiffness',)
 """Candidates of the first stage with ``components_first``: the sizes a model of another
@@ -289,6 +289,7 @@ class Diagnosis:
     calibration: dict | None = None
     floor: dict | None = None
     drop_one: list[dict] = field(default_factory=list)
+    detection_limits: list[dict] = field(default_factory=list)
 
     def selected_names(self) -> list[str]:
         return [s['name'] for s in self.selected]
@@ -308,7 +309,7 @@ class Diagnosis:
             'residual': self.residual, 'wall_s': self.wall_s,
             'ambiguity': self.ambiguity, 'calibration': self.calibration,
             'floor': self.floor, 'gaps_apart': self.gaps_apart(),
-            'drop_one': self.drop_one,
+            'drop_one': self.drop_one, 'detection_limits': self.detection_limits,
         }
 
     def gaps_apart(self) -> dict:
@@ -816,11 +817,13 @@ def diagnose(runs: Sequence[BenchRun], model: str | Path | PlantParams, *,
     if overall <= opts.gap_tol:
         summary = (f'No significant gap: the nominal model reproduces every run within the '
                    f'tolerance (largest excess NRMSE {overall:.3f} <= {opts.gap_tol}).')
+        limits = detection_limits(ctx, opts.candidates, say, opts.jobs)
+        summary += _blind_text(limits)
         say(summary)
         return Diagnosis(NO_GAP, summary, ranking=[], steps=[], selected=[], final=None,
                          final_locations=[], residual=[], gap_before=gap_before,
                          gap_after=gap_before, wall_s=time.perf_counter() - t_start,
-                         signals=signals, **base)
+                         signals=signals, detection_limits=limits, **base)
 
     # ---- candidates and forward selection
     pool = _Pool(opts.jobs)
@@ -870,12 +873,116 @@ def diagnose(runs: Sequence[BenchRun], model: str | Path | PlantParams, *,
     verdict, summary = _verdict(opts, nominal_eval, final_eval, held_lab, tr_lab, selected,
                                 residual, in_sample, ambiguity, floor_info)
     summary += _dropped_text(drop_one)
+    limits = (detection_limits(ctx, opts.candidates, say, opts.jobs) if verdict == NO_CHANGE
+              else [])
+    summary += _blind_text(limits)
     say(summary)
     return Diagnosis(verdict, summary, ranking=ranking, steps=steps, selected=selected,
                      final=final_eval, final_locations=final_locs, residual=residual,
                      gap_before=gap_before, gap_after=gap_after,
                      wall_s=time.perf_counter() - t_start, signals=signals,
-                     ambiguity=ambiguity, drop_one=drop_one, **base)
+                     ambiguity=ambiguity, drop_one=drop_one, detection_limits=limits, **base)
+
+
+def detection_limits(ctx: _Context, candidates: Sequence[str],
+                     say: Callable[[str], None] = lambda msg: None, jobs: int = 1,
+                     steps: int = 6) -> list[dict]:
+    """What these runs could have seen: each candidate's detection limits.
+
+    For each candidate, from its no-effect value towards each end of its range (both
+    ends when the no-effect value lies inside it: a spring may be softer or stiffer), the
+    smallest change that would move some run's simulation by more than ``gap_tol``
+    (:meth:`.compare.BenchReference.difference`, the excess-NRMSE scale), by bisection
+    in the parameter's search scale (``steps`` halvings).  A verdict of *no change* or *no
+    gap* rules out only changes beyond these limits; a candidate with no limit in any
+    direction (``blind``) could be on the bench at any size.  ``jobs`` worker processes
+    share the candidates (``ctx`` must be the module's current context).
+
+    Each entry: ``name``, ``unit``, ``no_effect`` (its value), ``limits`` (per direction:
+    ``end``, ``limit``, None when even the end stays within ``gap_tol``, and
+    ``change_at_end``), ``blind`` and, for the blind, ``experiments`` (what excites its
+    group, :func:`.ambiguity.experiments_that_excite`).
+    """
+    pool = _Pool(jobs)
+    try:
+        out = [e for e in pool.map(_limit_task, [(n, steps) for n in candidates])
+               if e is not None]
+    finally:
+        pool.close()
+    controller = _controller_of(ctx.runs)
+    for entry in out:
+        if entry['blind']:
+            entry['experiments'] = experiments_that_excite([entry['name']], controller)
+    say('detection limits: ' + '; '.join(
+        f'{e["name"]} ' + ', '.join('none' if lim['limit'] is None else f'{lim["limit"]:.4g}'
+                                    for lim in e['limits']) for e in out))
+    return out
+
+
+def _limit_task(args: tuple) -> dict | None:
+    """One candidate's detection limits (:func:`detection_limits`) on the context."""
+    name, steps = args
+    ctx = _CTX
+    assert ctx is not None
+    tol = ctx.options.gap_tol
+    cand = get_candidate(name)
+    defs = cand.param_defs(ctx.cand_ctx)
+    if len(defs) != 1:
+        return None
+    (d,) = defs
+    base = [ctx.simulate(i, Model(ctx.nominal)) for i in range(len(ctx.runs))]
+
+    def change(value: float) -> float:
+        model = build_model(ctx.nominal, [(name, (value,))], ctx.cand_ctx)
+        return max(ctx.refs[i].difference(ctx.simulate(i, model), base[i])
+                   for i in range(len(ctx.runs)))
+
+    (v0,) = nominal_values(cand, ctx.nominal, ctx.cand_ctx)
+    start = min(max(v0, d.lower), d.upper) if math.isfinite(v0) else d.lower
+    ends = ([d.lower, d.upper] if d.lower < start < d.upper
+            else [d.upper if abs(d.upper - start) >= abs(d.lower - start) else d.lower])
+    limits = []
+    for end in ends:
+        at_end = change(end)
+        limit = None
+        if at_end > tol:
+            lo, hi = 0.0, 1.0   # fraction of the way from start to end, in the scale
+            for _ in range(steps):
+                mid = 0.5 * (lo + hi)
+                if change(_along(d.scale, start, end, mid)) > tol:
+                    hi = mid
+                else:
+                    lo = mid
+            limit = _along(d.scale, start, end, hi)
+        limits.append({'end': float(end), 'limit': limit, 'change_at_end': at_end})
+    return {'name': name, 'unit': d.unit, 'no_effect': float(v0), 'limits': limits,
+            'blind': all(lim['limit'] is None for lim in limits)}
+
+
+def _along(scale: str, start: float, end: float, t: float) -> float:
+    """The value a fraction ``t`` of the way from ``start`` to ``end`` in ``scale``."""
+    if scale == 'log' and start > 0.0 and end > 0.0:
+        return float(math.exp((1.0 - t) * math.log(start) + t * math.log(end)))
+    value = (1.0 - t) * start + t * end
+    return float(round(value)) if scale == 'int' else float(value)
+
+
+def _blind_text(limits: Sequence[dict]) -> str:
+    """The summary's sentence on the candidates these runs cannot see at any size."""
+    parts, exps = [], set()
+    for e in limits:
+        if not e['blind']:
+            continue
+        ends = ', '.join(f'{lim["end"]:.4g}' for lim in e['limits'])
+        moved = max(lim['change_at_end'] for lim in e['limits'])
+        parts.append(f'{e["name"]} (even at {ends} {e["unit"]} it moves them by '
+                     f'{moved:.3f} at most)')
+        if e.get('experiments'):
+            exps.add(e['experiments'][0]['experiment'])
+    if not parts:
+        return ''
+    return (' These runs cannot see ' + ', '.join(parts)
+            + (f': to check, run {" or ".join(sorted(exps))}.' if exps else '.'))
 
 
 Terms = list[tuple[str, tuple[float, ...]]]
@@ -1258,12 +1365,7 @@ def _ambiguity(pool: _Pool, ctx: _Context, opts: DiagnosisOptions, terms: Terms,
     bic_final = _bic(ctx, terms)
     final_eval = ctx.evaluate(build_model(ctx.nominal, terms, ctx.cand_ctx), all_idx,
                               lines=False)
-    controller = {}
-    for r in ctx.runs:
-        if r.setup.closed_loop:
-            controller = {k: r.setup.controller[k] for k in ('law', 'kp', 'kd_s', 'ki_per_s')
-                          if k in r.setup.controller}
-            break
+    controller = _controller_of(ctx.runs)
     out = []
     for i, (name, _) in enumerate(terms):
         others = tuple(terms[:i] + terms[i + 1:])
@@ -1295,6 +1397,15 @@ def _ambiguity(pool: _Pool, ctx: _Context, opts: DiagnosisOptions, terms: Terms,
                         'rivals': rivals,
                         'experiments': separating_experiments(members, controller)})
     return out
+
+
+def _controller_of(runs: Sequence[BenchRun]) -> dict:
+    """The controller settings of the first closed-loop run (for proposed experiments)."""
+    for r in runs:
+        if r.setup.closed_loop:
+            return {k: r.setup.controller[k] for k in ('law', 'kp', 'kd_s', 'ki_per_s')
+                    if k in r.setup.controller}
+    return {}
 
 
 def _worst_signal(comp: RunComparison) -> str:

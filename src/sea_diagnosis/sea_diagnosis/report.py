@@ -141,6 +141,25 @@ def diagnosis_markdown(dg: Diagnosis, figures: Sequence[str] = ()) -> str:
                        f'({", ".join(e["separates"])}): {e["why"]}. Run: `{e["command"]}` '
                        f'with parameters {e["params"]}.']
         md += ['']
+    if dg.detection_limits:
+        md += ['## What these runs could have seen', '',
+               'Nothing was found, which rules out only changes these runs would show. Per '
+               'candidate, from its value in the model towards each end of its range: the '
+               'smallest change that moves some run\'s simulation by more than the gap '
+               f'tolerance ({dg.options["gap_tol"]:g} excess NRMSE). A smaller change may be '
+               'on the bench unseen; "none": even the end of the range stays within the '
+               'tolerance.', '',
+               markdown_table(['candidate', 'unit', 'in the model', 'smallest change seen'], [
+                   [e['name'], e['unit'], _f(e['no_effect'], '.4g'), '; '.join(
+                       f'towards {lim["end"]:.4g}: '
+                       + ('none' if lim['limit'] is None else f'{lim["limit"]:.4g}')
+                       for lim in e['limits'])] for e in dg.detection_limits]), '']
+        for e in dg.detection_limits:
+            for x in e.get('experiments', []):
+                md += [f'- **{e["name"]}** is invisible in these runs at any size; '
+                       f'**{x["experiment"]}** excites it: {x["why"]}. Run: '
+                       f'`{x["command"]}` with parameters {x["params"]}.']
+        md += ['']
     bounded = [s for s in dg.selected if s.get('at_bound')]
     if bounded:
         md += ['> Fitted at a bound, **not counted as explained** (the true value may lie '
