@@ -445,6 +445,20 @@ class _Context:
         return gap_left(evaluation, self.labels(self.held), self.options.gap_tol,
                         self.held_floor)
 
+    def detection_threshold(self, before: float | None = None) -> float:
+        """The change a run must show to be seen (:func:`detection_limits`).
+
+        ``gap_tol``; against a floor ``F ± tol`` with today's held-out gap ``before``
+        (``B``), the change that lifts ``B`` above ``F + tol`` when it adds in quadrature
+        (orthogonal to the residual already there, the usual case),
+        ``sqrt((F + tol)^2 - B^2)``, when that is larger: 0.040 at ``B = F`` on the
+        other bench's 0.056 ± 0.013.
+        """
+        if self.held_floor is None or before is None:
+            return self.options.gap_tol
+        f, tol = self.held_floor
+        return max(self.options.gap_tol, math.sqrt(max(0.0, (f + tol) ** 2 - before ** 2)))
+
     def anchor_nominal(self) -> Evaluation:
         """Anchor every run's comparison on the nominal model, set the effective sample
         counts (of the nominal residual) and return the nominal evaluation."""
@@ -817,7 +831,8 @@ def diagnose(runs: Sequence[BenchRun], model: str | Path | PlantParams, *,
     if overall <= opts.gap_tol:
         summary = (f'No significant gap: the nominal model reproduces every run within the '
                    f'tolerance (largest excess NRMSE {overall:.3f} <= {opts.gap_tol}).')
-        limits = detection_limits(ctx, opts.candidates, say, opts.jobs)
+        limits = detection_limits(ctx, opts.candidates, ctx.detection_threshold(), say,
+                                  opts.jobs)
         summary += _blind_text(limits)
         say(summary)
         return Diagnosis(NO_GAP, summary, ranking=[], steps=[], selected=[], final=None,
@@ -873,8 +888,9 @@ def diagnose(runs: Sequence[BenchRun], model: str | Path | PlantParams, *,
     verdict, summary = _verdict(opts, nominal_eval, final_eval, held_lab, tr_lab, selected,
                                 residual, in_sample, ambiguity, floor_info)
     summary += _dropped_text(drop_one)
-    limits = (detection_limits(ctx, opts.candidates, say, opts.jobs) if verdict == NO_CHANGE
-              else [])
+    limits = (detection_limits(ctx, opts.candidates, ctx.detection_threshold(
+        nominal_eval.mean_overall_excess_nrmse(held_lab)), say, opts.jobs)
+        if verdict == NO_CHANGE else [])
     summary += _blind_text(limits)
     say(summary)
     return Diagnosis(verdict, summary, ranking=ranking, steps=steps, selected=selected,
@@ -884,28 +900,31 @@ def diagnose(runs: Sequence[BenchRun], model: str | Path | PlantParams, *,
                      ambiguity=ambiguity, drop_one=drop_one, detection_limits=limits, **base)
 
 
-def detection_limits(ctx: _Context, candidates: Sequence[str],
+def detection_limits(ctx: _Context, candidates: Sequence[str], threshold: float,
                      say: Callable[[str], None] = lambda msg: None, jobs: int = 1,
                      steps: int = 6) -> list[dict]:
     """What these runs could have seen: each candidate's detection limits.
 
     For each candidate, from its no-effect value towards each end of its range (both
     ends when the no-effect value lies inside it: a spring may be softer or stiffer), the
-    smallest change that would move some run's simulation by more than ``gap_tol``
-    (:meth:`.compare.BenchReference.difference`, the excess-NRMSE scale), by bisection
+    smallest change that would move some run's simulation by more than ``threshold``
+    (:meth:`_Context.detection_threshold`: ``gap_tol``, more against a floor;
+    :meth:`.compare.BenchReference.difference`, the excess-NRMSE scale), by bisection
     in the parameter's search scale (``steps`` halvings).  A verdict of *no change* or *no
     gap* rules out only changes beyond these limits; a candidate with no limit in any
     direction (``blind``) could be on the bench at any size.  ``jobs`` worker processes
-    share the candidates (``ctx`` must be the module's current context).
+    share the candidates.
 
-    Each entry: ``name``, ``unit``, ``no_effect`` (its value), ``limits`` (per direction:
-    ``end``, ``limit``, None when even the end stays within ``gap_tol``, and
-    ``change_at_end``), ``blind`` and, for the blind, ``experiments`` (what excites its
-    group, :func:`.ambiguity.experiments_that_excite`).
+    Each entry: ``name``, ``unit``, ``no_effect`` (its value), ``threshold``, ``limits``
+    (per direction: ``end``, ``limit``, None when even the end stays within the
+    threshold, and ``change_at_end``), ``blind`` and, for the blind, ``experiments`` (what
+    excites its group, :func:`.ambiguity.experiments_that_excite`).
     """
+    global _CTX
+    _CTX = ctx   # the workers fork with it
     pool = _Pool(jobs)
     try:
-        out = [e for e in pool.map(_limit_task, [(n, steps) for n in candidates])
+        out = [e for e in pool.map(_limit_task, [(n, steps, threshold) for n in candidates])
                if e is not None]
     finally:
         pool.close()
@@ -921,10 +940,9 @@ def detection_limits(ctx: _Context, candidates: Sequence[str],
 
 def _limit_task(args: tuple) -> dict | None:
     """One candidate's detection limits (:func:`detection_limits`) on the context."""
-    name, steps = args
+    name, steps, tol = args
     ctx = _CTX
     assert ctx is not None
-    tol = ctx.options.gap_tol
     cand = get_candidate(name)
     defs = cand.param_defs(ctx.cand_ctx)
     if len(defs) != 1:
@@ -955,8 +973,8 @@ def _limit_task(args: tuple) -> dict | None:
                     lo = mid
             limit = _along(d.scale, start, end, hi)
         limits.append({'end': float(end), 'limit': limit, 'change_at_end': at_end})
-    return {'name': name, 'unit': d.unit, 'no_effect': float(v0), 'limits': limits,
-            'blind': all(lim['limit'] is None for lim in limits)}
+    return {'name': name, 'unit': d.unit, 'no_effect': float(v0), 'threshold': tol,
+            'limits': limits, 'blind': all(lim['limit'] is None for lim in limits)}
 
 
 def _along(scale: str, start: float, end: float, t: float) -> float:

@@ -145,10 +145,11 @@ def diagnosis_markdown(dg: Diagnosis, figures: Sequence[str] = ()) -> str:
         md += ['## What these runs could have seen', '',
                'Nothing was found, which rules out only changes these runs would show. Per '
                'candidate, from its value in the model towards each end of its range: the '
-               'smallest change that moves some run\'s simulation by more than the gap '
-               f'tolerance ({dg.options["gap_tol"]:g} excess NRMSE). A smaller change may be '
-               'on the bench unseen; "none": even the end of the range stays within the '
-               'tolerance.', '',
+               'smallest change that moves some run\'s simulation by more than '
+               f'{dg.detection_limits[0]["threshold"]:.3f} excess NRMSE (the gap tolerance; '
+               'against a floor, the change that lifts the floor above its tolerance). A '
+               'smaller change may be on the bench unseen; "none": even the end of the range '
+               'stays below it.', '',
                markdown_table(['candidate', 'unit', 'in the model', 'smallest change seen'], [
                    [e['name'], e['unit'], _f(e['no_effect'], '.4g'), '; '.join(
                        f'towards {lim["end"]:.4g}: '

@@ -10,9 +10,10 @@ import math
 
 import pytest
 
+from sea_diagnosis.candidates import Model, build_model
 from sea_diagnosis.compare import OBJECTIVE_WEIGHTS, BenchReference, analysis_band_hz
 from sea_diagnosis.data import model_for
-from sea_diagnosis.engine import NO_GAP, DiagnosisOptions, diagnose
+from sea_diagnosis.engine import NO_GAP, DiagnosisOptions, _Context, detection_limits, diagnose
 from sea_diagnosis.report import diagnosis_markdown
 from sea_diagnosis.runner import simulate
 from sea_diagnosis.validation import Case, generate_runs
@@ -106,3 +107,28 @@ def test_a_blind_candidate_is_named_with_an_experiment_that_sees_it() -> None:
         jobs=1, candidates=('hose_compliance',)), keep_signals=False)
     (seen,) = check.detection_limits
     assert not seen['blind'] and seen['limits'][0]['limit'] < 1.5
+
+
+def test_against_a_floor_a_change_must_lift_it_above_its_tolerance() -> None:
+    """Against a model with a floor F ± tol, a change adds to today's held-out gap B in
+    quadrature: it shows once it exceeds sqrt((F + tol)^2 - B^2), 0.040 for the other
+    bench's 0.056 ± 0.013 at B = F, not the 0.03 of a model without one.  At the larger
+    threshold the stiffer-spring limit lies farther out, and it moves the run by that
+    threshold."""
+    runs = generate_runs(Case('healthy', 'control', (), {}, 0, 2), nominal='as_built',
+                         plans=PLANS)
+    opts = DiagnosisOptions(jobs=1, candidates=('spring_stiffness',))
+    ctx = _Context(runs, load_profile('as_built'), analysis_band_hz(runs), [0], [0], opts)
+    ctx.anchor_nominal()
+    assert ctx.detection_threshold() == 0.03
+    ctx.held_floor = (0.056, 0.013)
+    assert ctx.detection_threshold(0.056) == pytest.approx(0.0403, abs=5e-4)
+    assert ctx.detection_threshold(0.068) == 0.03   # nearly over already: gap_tol
+    assert ctx.detection_threshold() == 0.03        # no gap measured: gap_tol
+    (plain,) = detection_limits(ctx, ['spring_stiffness'], 0.03)
+    (floored,) = detection_limits(ctx, ['spring_stiffness'], 0.0403)
+    assert floored['limits'][1]['limit'] > plain['limits'][1]['limit'] > 1.0
+    k = floored['limits'][1]['limit']
+    model = build_model(ctx.nominal, [('spring_stiffness', (k,))], ctx.cand_ctx)
+    moved = ctx.refs[0].difference(ctx.simulate(0, model), ctx.simulate(0, Model(ctx.nominal)))
+    assert 0.0403 < moved < 0.0403 * 1.25   # six halvings: within a step of the threshold
