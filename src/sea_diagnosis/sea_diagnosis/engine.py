@@ -161,6 +161,7 @@ class DiagnosisOptions:
     refit: bool = True
     components_first: bool = False
     ambiguity: bool = True
+    detection_limits: bool = True
     progress: Callable[[str], None] | None = None
 
     def __post_init__(self) -> None:
@@ -831,8 +832,8 @@ def diagnose(runs: Sequence[BenchRun], model: str | Path | PlantParams, *,
     if overall <= opts.gap_tol:
         summary = (f'No significant gap: the nominal model reproduces every run within the '
                    f'tolerance (largest excess NRMSE {overall:.3f} <= {opts.gap_tol}).')
-        limits = detection_limits(ctx, opts.candidates, ctx.detection_threshold(), say,
-                                  opts.jobs)
+        limits = (detection_limits(ctx, opts.candidates, ctx.detection_threshold(), say,
+                                   opts.jobs) if opts.detection_limits else [])
         summary += _blind_text(limits)
         say(summary)
         return Diagnosis(NO_GAP, summary, ranking=[], steps=[], selected=[], final=None,
@@ -890,7 +891,7 @@ def diagnose(runs: Sequence[BenchRun], model: str | Path | PlantParams, *,
     summary += _dropped_text(drop_one)
     limits = (detection_limits(ctx, opts.candidates, ctx.detection_threshold(
         nominal_eval.mean_overall_excess_nrmse(held_lab)), say, opts.jobs)
-        if verdict == NO_CHANGE else [])
+        if verdict == NO_CHANGE and opts.detection_limits else [])
     summary += _blind_text(limits)
     say(summary)
     return Diagnosis(verdict, summary, ranking=ranking, steps=steps, selected=selected,

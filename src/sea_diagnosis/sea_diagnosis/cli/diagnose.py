@@ -67,6 +67,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help='excess NRMSE below which there is no gap (default 0.03)')
     parser.add_argument('--band', type=positive_float, default=None, metavar='HZ',
                         help='upper edge of the analysis band (default 3 x the highest line)')
+    parser.add_argument('--no-limits', action='store_true',
+                        help='when nothing is found, skip the detection limits (about 7 '
+                             're-simulations per candidate and run)')
     parser.add_argument('--no-plots', action='store_true', help='skip the figures')
     parser.add_argument('--quiet', action='store_true', help='no progress lines')
     return parser
@@ -80,6 +83,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         options = DiagnosisOptions(
             candidates=names, jobs=args.jobs, f_c_hz=args.band, max_terms=args.max_terms,
             gap_tol=args.gap_tol, components_first=args.components_first,
+            detection_limits=not args.no_limits,
             progress=None if args.quiet else default_progress())
         # refuse what can be refused before any progress line or work
         overrides = parse_assignments(args.model_set, '--model-set')
