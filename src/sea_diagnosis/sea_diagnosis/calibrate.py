@@ -69,7 +69,7 @@ from .compare import (
 from .data import BenchRun, model_for
 from .errors import DiagnosisError
 from .fitting import ParamEstimate
-from .floor import FLOOR_KEY, Floor, measure_floor
+from .floor import FLOOR_KEY, TRAINING_FLOOR_KEY, Floor, measure_floor
 from .runner import simulate
 
 __all__ = ['CalEstimate', 'CalParam', 'CalibratedProfile', 'calibrate', 'default_parameters']
@@ -227,6 +227,7 @@ class CalibratedProfile:
     wall_s: float
     provenance: dict[str, Any] = field(default_factory=dict)
     floor: Floor | None = None
+    training_floor: Floor | None = None
 
     def estimate(self, name: str) -> CalEstimate:
         """The estimate of parameter ``name``."""
@@ -246,6 +247,8 @@ class CalibratedProfile:
             'gap_model_vs_healthy_bench': {'before': self.gap_before, 'after': self.gap_after},
             'n_evaluations': self.n_evaluations, 'wall_s': self.wall_s,
             **({FLOOR_KEY: self.floor.to_dict()} if self.floor is not None else {}),
+            **({TRAINING_FLOOR_KEY: self.training_floor.to_dict()}
+               if self.training_floor is not None else {}),
         })
 
     def to_yaml_dict(self) -> dict[str, Any]:
@@ -504,13 +507,17 @@ def calibrate(runs: Sequence[BenchRun], model: str | Path | PlantParams = 'as_bu
                                       + ('held out from the fit' if held_out
                                          else 'it was fitted to (in-sample)')})
     say(f'floor: {floor.text()}')
+    training_floor = floor if not held_out else measure_floor(
+        runs, calibrated, held_out=False, f_c_hz=floor.analysis_band_hz,
+        provenance={'model': f'{model_name} calibrated', 'date_utc': provenance['date_utc'],
+                    'how': 'calibrate: the healthy runs it was fitted to (in-sample)'})
     wall = time.perf_counter() - t0
     say(f'done: worst excess NRMSE '
         f'{max(g["overall_excess_nrmse"] for g in gap_after.values()):.3f} '
         f'({n_eval[0]} model evaluations, {wall:.0f} s)')
     return CalibratedProfile(model_name, base_values, calibrated, overrides,
                              estimates, ctx.delay, run_info, gap_before, gap_after, f_c,
-                             n_eval[0], wall, provenance, floor)
+                             n_eval[0], wall, provenance, floor, training_floor)
 
 
 def _gaps(ctx: _Ctx, sims: Sequence[Mapping[str, np.ndarray]]) -> dict[str, dict]:

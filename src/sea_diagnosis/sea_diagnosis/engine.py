@@ -107,14 +107,14 @@ from .compare import (
 from .data import BenchRun, model_for
 from .errors import DiagnosisError
 from .fitting import FitOutcome, ParamEstimate, fit_parameters, neg2_log_likelihood
-from .floor import Floor, floor_of_profile
+from .floor import TRAINING_FLOOR_KEY, Floor, floor_of_profile
 from .lines import LineSummary, compare_lines, run_lines, summarize
 from .locate import RunLocation, locate_run, residual_band
 from .runner import simulate
 
 __all__ = ['AMBIGUOUS', 'EXPLAINED', 'NO_CHANGE', 'NO_GAP', 'PARTIAL', 'UNEXPLAINED',
            'CandidateFit', 'floor_verdict', 'Diagnosis', 'DiagnosisOptions', 'detection_limits',
-           'diagnose', 'drop_one_check', 'gap_left', 'split_runs']
+           'diagnose', 'drop_one_check', 'gap_left', 'ranks_on_held', 'split_runs']
 
 COMPONENT_STAGE = cand_lib.COMPONENTS + ('spring_stiffness',)
 """Candidates of the first stage with ``components_first``: the sizes a model of another
@@ -364,6 +364,29 @@ def gap_left(evaluation: Evaluation, labels: Sequence[str], gap_tol: float,
     return evaluation.overall_excess_nrmse(labels) > gap_tol
 
 
+def ranks_on_held(evaluation: Evaluation, held: Sequence[str], train: Sequence[str],
+                  gap_tol: float, held_floor: tuple[float, float] | None = None,
+                  train_floor: tuple[float, float] | None = None) -> bool:
+    """Whether a step ranks candidates by the held-out runs (else by the training runs).
+
+    By the held-out runs while they show a gap left to explain (:func:`gap_left`).  When
+    they do not, by the training runs: without a floor always (the exact-form rule);
+    against a floor only when the training runs changed since the calibration, their
+    mean above the training floor + tolerance.  A training gap at its floor is the form
+    gap of the calibration's own experiments, there on a healthy repeat too, and a
+    candidate that mends it would be named on a bench that did not change; so with no
+    training floor known, or none crossed, the held-out runs rank (a candidate must then
+    remove ``min_step_gain`` of their gap to be named).
+    """
+    if gap_left(evaluation, held, gap_tol, held_floor):
+        return True
+    if held_floor is None:
+        return False
+    if train_floor is None:
+        return True
+    return not gap_left(evaluation, train, gap_tol, train_floor)
+
+
 def _share(before: float | None, after: float | None, floor: float, tol: float
            ) -> float | None:
     """Share of the change since calibration removed, ``(B - A) / (B - F)``; None when
@@ -432,6 +455,9 @@ class _Context:
         self.held_floor: tuple[float, float] | None = None
         """``(floor, tolerance)`` of the held-out runs' experiments, when the model has a
         floor (:meth:`held_shows_gap`)."""
+        self.train_floor: tuple[float, float] | None = None
+        """The same of the training runs' experiments, from the calibration's fitted runs
+        (:meth:`rank_on_held`)."""
         self._nominal_sims: dict[tuple, dict] = {}
         self._recent: OrderedDict[tuple, dict] = OrderedDict()
 
@@ -445,6 +471,12 @@ class _Context:
         """
         return gap_left(evaluation, self.labels(self.held), self.options.gap_tol,
                         self.held_floor)
+
+    def rank_on_held(self, evaluation: Evaluation) -> bool:
+        """Whether a step ranks candidates by the held-out runs under ``evaluation``
+        (:func:`ranks_on_held`)."""
+        return ranks_on_held(evaluation, self.labels(self.held), self.labels(self.train),
+                             self.options.gap_tol, self.held_floor, self.train_floor)
 
     def detection_threshold(self, before: float | None = None) -> float:
         """The change a run must show to be seen (:func:`detection_limits`).
@@ -731,7 +763,8 @@ def load_model(model: str | Path | PlantParams, overrides: Mapping[str, Any] | N
 def diagnose(runs: Sequence[BenchRun], model: str | Path | PlantParams, *,
              train: Sequence[str] | None = None, options: DiagnosisOptions | None = None,
              model_overrides: Mapping[str, Any] | None = None,
-             keep_signals: bool = True, floor: Floor | None = None) -> Diagnosis:
+             keep_signals: bool = True, floor: Floor | None = None,
+             training_floor: Floor | None = None) -> Diagnosis:
     """Diagnose the gap between the bench ``runs`` and the nominal ``model``.
 
     Parameters
@@ -753,6 +786,10 @@ def diagnose(runs: Sequence[BenchRun], model: str | Path | PlantParams, *,
         The residual of the model on the healthy bench (:mod:`.floor`); default the one
         stored in the profile YAML ``model`` (``calibrate``), else none (the absolute
         rule of the verdict).
+    training_floor
+        The same on the runs the calibration was fitted to (in-sample); default the one
+        stored in the profile.  With it, a step whose held-out runs show no change ranks
+        by the training runs when those changed (:meth:`_Context.rank_on_held`).
     """
     global _CTX
     opts = options or DiagnosisOptions()
@@ -805,6 +842,11 @@ def diagnose(runs: Sequence[BenchRun], model: str | Path | PlantParams, *,
         except DiagnosisError as exc:
             say(f'floor of {model}: {exc}; judged without it')
             floor = None
+    if floor is not None and training_floor is None and isinstance(model, (str, Path)):
+        try:
+            training_floor = floor_of_profile(model, TRAINING_FLOOR_KEY)
+        except (DiagnosisError, OSError, ValueError, ParameterError):
+            training_floor = None
     floor_info = None
     if floor is not None:
         held_exps = [runs[i].experiment for i in held]
@@ -820,6 +862,13 @@ def diagnose(runs: Sequence[BenchRun], model: str | Path | PlantParams, *,
                 f'0-{f_c:.0f} Hz: give --band {floor.analysis_band_hz:g} to compare alike')
         ctx.held_floor = (f_val, f_tol)
         say(f'floor (model vs healthy bench): {f_val:.3f} ± {f_tol:.3f}')
+        train_exps = [runs[i].experiment for i in tr]
+        if training_floor is not None and set(train_exps) & set(training_floor.experiments()):
+            ctx.train_floor = training_floor.judge(train_exps)
+            floor_info['training'] = {'excess_nrmse': ctx.train_floor[0],
+                                      'tolerance': ctx.train_floor[1]}
+            say(f'training floor (in-sample): {ctx.train_floor[0]:.3f} ± '
+                f'{ctx.train_floor[1]:.3f}')
     base = dict(model=str(model_name), calibration=calibration, floor=floor_info,
                 runs=run_info, train=tr_lab,
                 held=held_lab, in_sample=in_sample, f_c_hz=f_c, options=_options_dict(opts),
@@ -1043,7 +1092,7 @@ def _forward_selection(pool: _Pool, ctx: _Context, opts: DiagnosisOptions,
                                          screens[n].seen if n in screens else None)
                                         for n in to_fit],
                             _reporter(say, len(to_fit)))
-            held_significant = ctx.held_shows_gap(current_eval)
+            held_significant = ctx.rank_on_held(current_eval)
 
             def gain(f: CandidateFit, sig: bool = held_significant) -> float:
                 return f.held_gap_removed if sig else f.train_gap_removed
@@ -1169,8 +1218,7 @@ def drop_one_figures(ctx: _Context, opts: DiagnosisOptions, terms: Terms) -> lis
 
     For each term: the gap of the model without it (its other terms kept at their joint
     values) against the model with all, on the held-out runs (on the training runs when
-    the held-out runs show no gap without it, :meth:`_Context.held_shows_gap`, as a
-    forward step ranks), as the
+    a forward step would rank by them without it, :meth:`_Context.rank_on_held`), as the
     share removed (:func:`_removed`), and the BIC of the model without it minus the
     final BIC.  ``passes``: share ``>= min_step_gain`` and ``ΔBIC >= bic_threshold``.
     """
@@ -1183,7 +1231,7 @@ def drop_one_figures(ctx: _Context, opts: DiagnosisOptions, terms: Terms) -> lis
         others = list(terms[:i]) + list(terms[i + 1:])
         without = ctx.evaluate(build_model(ctx.nominal, others, ctx.cand_ctx), all_idx,
                                lines=False)
-        on_held = ctx.held_shows_gap(without)
+        on_held = ctx.rank_on_held(without)
         lab = held_lab if on_held else tr_lab
         gain = _removed(without.excess(lab), full.excess(lab))
         d_bic = _bic(ctx, others) - bic_full
@@ -1373,7 +1421,7 @@ def _ambiguity(pool: _Pool, ctx: _Context, opts: DiagnosisOptions, terms: Terms,
     of :mod:`.ambiguity`): fitted in the term's place with the other terms kept, each
     within ``bic_threshold`` of the final BIC and within :data:`AMBIGUITY_GAIN` of its
     gap removed: held-out, or training where the held-out runs show no gap without the
-    term (:meth:`_Context.held_shows_gap`, as the step that took it ranked)."""
+    term (:meth:`_Context.rank_on_held`, as the step that took it ranked)."""
     held_lab, tr_lab = ctx.labels(ctx.held), ctx.labels(ctx.train)
     all_idx = list(range(len(ctx.runs)))
     chosen = {n for n, _ in terms}
@@ -1390,7 +1438,7 @@ def _ambiguity(pool: _Pool, ctx: _Context, opts: DiagnosisOptions, terms: Terms,
         others = tuple(terms[:i] + terms[i + 1:])
         base = ctx.evaluate(build_model(ctx.nominal, list(others), ctx.cand_ctx), all_idx,
                             lines=False)
-        on_held = ctx.held_shows_gap(base)
+        on_held = ctx.rank_on_held(base)
         lab = held_lab if on_held else tr_lab
         removed_final = _removed(base.excess(lab), final_eval.excess(lab))
         if not others:

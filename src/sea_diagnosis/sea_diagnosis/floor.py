@@ -55,10 +55,14 @@ from .data import BenchRun, model_for
 from .errors import DiagnosisError
 from .runner import simulate
 
-__all__ = ['FLOOR_KEY', 'Floor', 'floor_of_profile', 'measure_floor']
+__all__ = ['FLOOR_KEY', 'TRAINING_FLOOR_KEY', 'Floor', 'floor_of_profile', 'measure_floor']
 
 FLOOR_KEY = 'floor'
 """Key of the floor inside a profile's ``calibration`` section."""
+TRAINING_FLOOR_KEY = 'floor_training'
+"""Key of the *training floor*: the same figures on the runs the calibration was fitted
+to (in-sample).  A diagnosis ranks by its training runs only when they changed since the
+calibration beyond it (:meth:`sea_diagnosis.engine._Context.rank_on_held`)."""
 COVERAGE_SIGMA = 2.0
 """Standard deviations of the floor's scatter that the tolerance spans (about 95 %)."""
 
@@ -197,12 +201,13 @@ def measure_floor(runs: Sequence[BenchRun], model: PlantParams, *, held_out: boo
     return Floor(out, held_out, f_c, dict(provenance or {}))
 
 
-def floor_of_profile(model: str | Path) -> Floor | None:
-    """The floor stored in a calibrated profile (None when the profile has none)."""
+def floor_of_profile(model: str | Path, key: str = FLOOR_KEY) -> Floor | None:
+    """The floor stored in a calibrated profile (None when the profile has none);
+    ``key`` :data:`TRAINING_FLOOR_KEY` for the training floor."""
     section = profile_calibration(model)
-    if not section or not section.get(FLOOR_KEY):
+    if not section or not section.get(key):
         return None
-    return Floor.from_dict(section[FLOOR_KEY])
+    return Floor.from_dict(section[key])
 
 
 def _plain(obj: Any) -> Any:

@@ -950,6 +950,7 @@ class Calibration:
     healthy_gap_calibrated: float | None = None
     terms: tuple[str, ...] = ()
     floor: Floor | None = None
+    training_floor: Floor | None = None
 
     def to_dict(self) -> dict[str, Any]:
         model = self.model if isinstance(self.model, str) else (
@@ -1059,12 +1060,15 @@ def calibrate_on_healthy(*, nominal: str = NOMINAL, bag_dir: str | Path | None =
     if out_dir is not None and isinstance(model, PlantParams) and cal_mod is None:
         write_profile(model, Path(out_dir) / 'calibrated.yaml', nominal, how)
     if cal_mod is not None:
-        floor = calibrated.floor
-    else:  # the same measurement calibrate makes, on the held-out healthy runs
+        floor, training_floor = calibrated.floor, calibrated.training_floor
+    else:  # the same measurements calibrate makes, on the held-out and the fitted runs
         floor = measure_floor([r for r in runs if r.label not in train], model,
                               f_c_hz=analysis_band_hz(runs), provenance={'how': how})
+        training_floor = measure_floor([r for r in runs if r.label in train], model,
+                                       held_out=False, f_c_hz=analysis_band_hz(runs),
+                                       provenance={'how': how})
     return Calibration(model, how, time.perf_counter() - t0, dg.verdict, gap_nominal,
-                       floor.excess_nrmse, terms, floor)
+                       floor.excess_nrmse, terms, floor, training_floor)
 
 
 def run_other_case(case: Case, calibration: Calibration, *,
@@ -1079,7 +1083,7 @@ def run_other_case(case: Case, calibration: Calibration, *,
     runs = generate_other_runs(case, bag_dir=bag_dir, plans=plans)
     train = [r.label for r, lab in zip(runs, plans) if lab in TRAIN]
     dg = diagnose(runs, calibration.model, train=train, options=options,
-                  floor=calibration.floor)
+                  floor=calibration.floor, training_floor=calibration.training_floor)
     scores = score_case(case, dg, runs[0].setup.control_period_s * 1e3)
     change = bench_change(runs, *healthy_and_repeat(plans), analysis_band_hz(runs))
     scores['bench_change'] = change

@@ -11,7 +11,7 @@ import pytest
 from sea_diagnosis.calibrate import CalParam, calibrate, default_parameters
 from sea_diagnosis.candidates import ParamDef
 from sea_diagnosis.engine import NO_GAP, DiagnosisOptions, diagnose
-from sea_diagnosis.floor import floor_of_profile
+from sea_diagnosis.floor import TRAINING_FLOOR_KEY, floor_of_profile
 from sea_diagnosis.validation import Case, generate_runs
 from sea_experiments.experiments import build_plan
 from sea_plant_sim.params import load_profile, profile_calibration
@@ -124,6 +124,10 @@ def test_floor_is_measured_on_held_out_runs_stored_and_read_back_by_diagnose(run
     path = cal.write(tmp_path / 'calibrated.yaml')
     back = floor_of_profile(path)
     assert back == cal.floor
+    # the training floor: the same figures on the fitted runs, in-sample, stored beside it
+    assert cal.training_floor is not None and not cal.training_floor.held_out
+    assert set(cal.training_floor.runs) == {r.label for r in runs}
+    assert floor_of_profile(path, TRAINING_FLOOR_KEY) == cal.training_floor
     dg = diagnose(repeat, path, options=DiagnosisOptions(jobs=1), keep_signals=False)
     assert dg.verdict == NO_GAP
     apart = dg.gaps_apart()

@@ -16,6 +16,7 @@ from sea_diagnosis.engine import (
     Evaluation,
     _verdict,
     gap_left,
+    ranks_on_held,
 )
 
 
@@ -138,3 +139,25 @@ def test_a_held_out_gap_at_the_floor_is_no_gap_left_to_rank_by() -> None:
     assert not gap_left(held, ['a', 'b'], 0.03, (0.056, 0.013))
     assert gap_left(_ev(0.075 ** 2), ['a', 'b'], 0.03, (0.056, 0.013))
     assert not gap_left(_ev(0.02 ** 2), ['a', 'b'], 0.03)
+
+
+def _split(held: float, train: float) -> Evaluation:
+    """Held-out run 'b' and training run 'a' with these overall excess NRMSE."""
+    return Evaluation({'a': RunComparison('a', {}, train ** 2, train ** 2),
+                       'b': RunComparison('b', {}, held ** 2, held ** 2)}, {})
+
+
+def test_training_runs_rank_only_where_they_changed_since_calibration() -> None:
+    """The other bench's figures: held-out floor 0.056 ± 0.013, training floor (in-sample)
+    0.030 ± 0.008.  A held-out gap above its floor ranks there; at its floor, the
+    training runs rank when they changed (0.073, a pump whose efficiency fell), not when
+    they sit at their own floor (a control: mending that form gap would name a term on a
+    bench that did not change), nor when no training floor is known."""
+    held_f, train_f = (0.056, 0.013), (0.030, 0.008)
+    assert ranks_on_held(_split(0.090, 0.030), ['b'], ['a'], 0.03, held_f, train_f)
+    assert not ranks_on_held(_split(0.059, 0.073), ['b'], ['a'], 0.03, held_f, train_f)
+    assert ranks_on_held(_split(0.056, 0.032), ['b'], ['a'], 0.03, held_f, train_f)
+    assert ranks_on_held(_split(0.059, 0.073), ['b'], ['a'], 0.03, held_f, None)
+    # without a floor (exact form): the held-out runs within gap_tol hand over to training
+    assert not ranks_on_held(_split(0.02, 0.05), ['b'], ['a'], 0.03)
+    assert ranks_on_held(_split(0.05, 0.05), ['b'], ['a'], 0.03)

@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from sea_diagnosis.engine import DiagnosisOptions, default_progress
-from sea_diagnosis.floor import Floor
+from sea_diagnosis.floor import TRAINING_FLOOR_KEY, Floor, floor_of_profile
 from sea_diagnosis.validation import (
     CALIBRATION_METHODS,
     QUICK_EXACT,
@@ -135,7 +135,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         floor = healthy_floor(args.calibrated)
         calibration = Calibration(load_profile(args.calibrated),
                                   f'given: {Path(args.calibrated).name}',
-                                  healthy_gap_calibrated=floor.excess_nrmse, floor=floor)
+                                  healthy_gap_calibrated=floor.excess_nrmse, floor=floor,
+                                  training_floor=floor_of_profile(args.calibrated,
+                                                                  TRAINING_FLOOR_KEY))
         print(f'[validation] diagnosing against {args.calibrated}', file=sys.stderr)
     elif args.bench == 'other':
         calibration = calibrate_on_healthy(
