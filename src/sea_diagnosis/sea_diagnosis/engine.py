@@ -20,21 +20,22 @@ YAML plus overrides) and returns a :class:`Diagnosis`:
    fitted on the training runs (:mod:`.fitting`), then evaluated on the held-out runs:
    gap before/after (excess cost, load-cell NRMSE, RMS gain error, phase error).
    Ranked by the share of the held-out gap they remove, or of the training gap when
-   the held-out runs show no gap left to explain: the worst within ``gap_tol``, or,
-   against a model with a floor, their mean within the floor's tolerance (the form gap
-   the calibration leaves is no change of the bench; an effect that the held-out
-   experiments barely excite is then judged where it shows).
+   the held-out runs show no gap left to explain (:func:`ranks_on_held`): the worst
+   within ``gap_tol``, or, against a model with a floor, their mean within the floor's
+   tolerance (the form gap the calibration leaves is no change of the bench; an effect
+   that the held-out experiments barely excite is then judged where it shows), provided
+   the training runs changed beyond their own floor.
 4. **Forward selection.**  The best candidate that earns its place is added: ``ΔBIC <=
    -bic_threshold`` on the training runs *and* at least ``min_step_gain`` of the
    current gap removed (held-out, or training as in the ranking).  The remaining
    candidates are refitted on top of the new model, and so on (at most
    ``max_terms``).  After each addition all selected terms are refitted together (one
-   Jacobi pass).  When no single candidate earns its
-   place, *pairs* are tried (complementary effects: one mends the training runs, the
-   other the held-out ones, and neither passes both tests alone).  When nothing more is
-   added, a *swap pass* tries the plausible candidates in the place of each selected
-   term (a look-alike taken first while another effect still hid the difference is
-   replaced), and the forward steps resume after a swap (at most three rounds).
+   Jacobi pass).  When no single candidate earns its place, *pairs* are tried
+   (complementary effects: one mends the training runs, the other the held-out ones,
+   and neither passes both tests alone).  When nothing more is added, a *swap pass*
+   tries the plausible candidates in the place of each selected term (a look-alike
+   taken first while another effect still hid the difference is replaced), and the
+   forward steps resume after a swap (at most three rounds).
    With ``components_first`` (a model of another design), a first selection over the
    component sizes (pump and vane displacement, spring stiffness) runs before the
    effects are sought on top of it.
@@ -454,23 +455,12 @@ class _Context:
         self.n_eff: list[float] = [1.0] * len(runs)
         self.held_floor: tuple[float, float] | None = None
         """``(floor, tolerance)`` of the held-out runs' experiments, when the model has a
-        floor (:meth:`held_shows_gap`)."""
+        floor (:meth:`rank_on_held`)."""
         self.train_floor: tuple[float, float] | None = None
         """The same of the training runs' experiments, from the calibration's fitted runs
         (:meth:`rank_on_held`)."""
         self._nominal_sims: dict[tuple, dict] = {}
         self._recent: OrderedDict[tuple, dict] = OrderedDict()
-
-    def held_shows_gap(self, evaluation: Evaluation) -> bool:
-        """Whether the held-out runs show a gap left to explain under ``evaluation``.
-
-        Against a model with a floor the gap to explain is the change since the
-        calibration: the held-out mean above ``floor + tolerance`` (the form gap the
-        calibration leaves is no gap of today's bench).  Without one: the worst held-out
-        run above ``gap_tol``.  When it is False, a step ranks by the training runs.
-        """
-        return gap_left(evaluation, self.labels(self.held), self.options.gap_tol,
-                        self.held_floor)
 
     def rank_on_held(self, evaluation: Evaluation) -> bool:
         """Whether a step ranks candidates by the held-out runs under ``evaluation``
