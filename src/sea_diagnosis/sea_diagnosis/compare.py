@@ -230,7 +230,6 @@ class BenchReference:
         return RunComparison(self.run.label, gaps, cost / max(wsum, 1e-30),
                              excess_cost / max(wsum, 1e-30))
 
-
     def difference(self, model_a: Mapping[str, np.ndarray], model_b: Mapping[str, np.ndarray],
                    weights: Mapping[str, float] = OBJECTIVE_WEIGHTS) -> float:
         """How far two simulations of this run lie apart, on the excess-NRMSE scale.

@@ -62,7 +62,7 @@ FLOOR_KEY = 'floor'
 TRAINING_FLOOR_KEY = 'floor_training'
 """Key of the *training floor*: the same figures on the runs the calibration was fitted
 to (in-sample).  A diagnosis ranks by its training runs only when they changed since the
-calibration beyond it (:meth:`sea_diagnosis.engine._Context.rank_on_held`)."""
+calibration beyond it (:func:`sea_diagnosis.engine.ranks_on_held`)."""
 COVERAGE_SIGMA = 2.0
 """Standard deviations of the floor's scatter that the tolerance spans (about 95 %)."""
 

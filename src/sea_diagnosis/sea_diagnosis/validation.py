@@ -723,6 +723,7 @@ def bench_change(runs: Sequence[BenchRun], healthy: Sequence[BenchRun],
     """
     def one(run: BenchRun, ref_run: BenchRun) -> float:
         ref = BenchReference(run, f_c_hz, SIGNALS)
+        # the healthy run in the form of a simulation (which carries both line pressures)
         model = {s: np.asarray(ref_run.signals[s], dtype=float) for s in SIGNALS
                  if s != 'dp_pa'}
         model['pressure_a_pa'] = np.asarray(ref_run.signals['dp_pa'], dtype=float)
