@@ -1410,8 +1410,8 @@ def _ambiguity(pool: _Pool, ctx: _Context, opts: DiagnosisOptions, terms: Terms,
     """Candidates that explain a selected term's residual about equally (module docstring
     of :mod:`.ambiguity`): fitted in the term's place with the other terms kept, each
     within ``bic_threshold`` of the final BIC and within :data:`AMBIGUITY_GAIN` of its
-    gap removed: held-out, or training where the held-out runs show no gap without the
-    term (:meth:`_Context.rank_on_held`, as the step that took it ranked)."""
+    gap removed: held-out, or training where a step without the term ranks by the
+    training runs (:meth:`_Context.rank_on_held`, as the step that took it ranked)."""
     held_lab, tr_lab = ctx.labels(ctx.held), ctx.labels(ctx.train)
     all_idx = list(range(len(ctx.runs)))
     chosen = {n for n, _ in terms}

@@ -127,7 +127,7 @@ def diagnosis_markdown(dg: Diagnosis, figures: Sequence[str] = ()) -> str:
         md += ['## Ambiguity', '',
                'These candidates explain the same residual about equally (BIC within '
                f'{dg.options["bic_threshold"]:g}, gap removed within 10 points: held-out, or '
-               'training where the held-out runs show no gap without the term): the '
+               'training where the step that took the term ranked by the training runs): the '
                'runs cannot tell them apart, so no single one is named.', '']
         for a in dg.ambiguity:
             on = a.get('judged_on', 'held-out')
