@@ -42,7 +42,6 @@ behind the project's own ``DriverCore`` and controller through the raw channels:
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
@@ -52,8 +51,8 @@ import numpy as np
 from sea_msgs_py import contract
 from sea_plant_sim.params import PlantParams
 
-__all__ = ['BenchSpec', 'OtherBench', 'healthy_spec', 'static_spring_torque_nm',
-           'steady_leakage_m3_per_s']
+__all__ = ['HEALTHY_VARIANTS', 'BenchSpec', 'OtherBench', 'healthy_spec',
+           'static_spring_torque_nm', 'steady_leakage_m3_per_s']
 
 P_ATM_PA = 101325.0
 
@@ -307,9 +306,46 @@ def advance(x: np.ndarray, c: np.ndarray, setpoint_v: float, enable: float,
             x[ia] = alpha + h * dalpha
 
 
-def healthy_spec(sizes: PlantParams | None = None, **changes: Any) -> BenchSpec:
+HEALTHY_VARIANTS: dict[str, dict[str, float]] = {
+    'a': {},
+    'b': {
+        # vane friction: a wider Stribeck hump, softer and less damped bristles
+        'vane_stribeck_rad_s': 0.25, 'vane_sigma0_nm_per_rad': 4.0e3,
+        'vane_sigma1_nm_s_per_rad': 3.0,
+        # pump friction: a wider hump, softer bristles
+        'pump_stribeck_rad_s': 10.0, 'pump_sigma0_nm_per_rad': 20.0,
+        # leakage: the sqrt(dp) term smoothed up to 2 bar, more external and vane leakage
+        'leak_transition_pa': 2.0e5, 'leak_external_m3_per_s_pa': 6.0e-13,
+        'vane_leak_m3_per_s_pa': 3.0e-13,
+        # air: nearer adiabatic, dissolving from 15 bar and slower
+        'air_polytropic_index': 1.35, 'air_dissolve_pressure_pa': 15e5,
+        'air_dissolve_width_pa': 5e5, 'air_tau_dissolve_s': 1.0,
+        # spring: softening twice as strong, more damping, a softer Dahl loop
+        'spring_softening_rad': 1.0, 'spring_damping_nm_s_per_rad': 0.8,
+        'spring_dahl_stiffness_nm_per_rad': 320.0,
+        # a noisier load-cell amplifier
+        'load_cell_noise_v': 0.003,
+    },
+}
+"""Healthy benches of the same sizes with other constants in the same laws.
+
+``a`` is the emulator's own healthy bench; ``b`` another lab's, which differs from it in
+the laws' form constants (Stribeck widths, bristle stiffness, the leakage's laminar /
+sqrt transition, the air's index and dissolution, the spring's softening and damping),
+so a diagnosis that was tuned to ``a`` meets a healthy bench it has not seen.  A variant
+changes no field a validation case sets (the cases' levels, air fraction, Dahl band,
+dead band, backlash, gain, current loop, pressure friction keep their meaning on it)."""
+
+
+def healthy_spec(sizes: PlantParams | None = None, variant: str = 'a',
+                 **changes: Any) -> BenchSpec:
     """The healthy emulated bench, sized from ``sizes`` (default: the ``as_built``
-    profile's components and sensors) with this bench's own effect laws."""
+    profile's components and sensors) with this bench's own effect laws, their
+    constants those of the healthy ``variant`` (:data:`HEALTHY_VARIANTS`), then
+    ``changes``."""
+    if variant not in HEALTHY_VARIANTS:
+        raise ValueError(f'unknown healthy bench {variant!r} (known: '
+                         f'{", ".join(HEALTHY_VARIANTS)})')
     from sea_plant_sim.params import load_profile
 
     p = sizes if sizes is not None else load_profile('as_built')
@@ -343,7 +379,7 @@ def healthy_spec(sizes: PlantParams | None = None, **changes: Any) -> BenchSpec:
         pressure_v_per_pa=float(v['sensors.pressure_sensitivity_v_per_pa']),
         current_monitor_v_per_a=float(v['sensors.current_monitor_v_per_a']),
         charge_pressure_pa=float(v['accumulator.charge_pressure_pa']))
-    return base.with_changes(**changes) if changes else base
+    return base.with_changes(**{**HEALTHY_VARIANTS[variant], **changes})
 
 
 def steady_leakage_m3_per_s(spec: BenchSpec, dp_pa: float) -> float:
@@ -481,9 +517,3 @@ class OtherBench:
 
 assert len(contract.RAW_SENSOR_CHANNELS) == 7
 assert len(contract.PLANT_TRUTH_NAMES) == 13
-
-
-def spec_from(changes: Mapping[str, Any] | None = None, sizes: PlantParams | None = None
-              ) -> BenchSpec:
-    """:func:`healthy_spec` with ``changes`` (a mapping of field names)."""
-    return healthy_spec(sizes, **dict(changes or {}))

@@ -746,24 +746,25 @@ def bench_change(runs: Sequence[BenchRun], healthy: Sequence[BenchRun],
 _HEALTHY_SETS: dict[tuple[str, ...], tuple[list[BenchRun], list[BenchRun]]] = {}
 
 
-def healthy_and_repeat(plans: Mapping[str, ExperimentPlan]
+def healthy_and_repeat(plans: Mapping[str, ExperimentPlan], variant: str = 'a'
                        ) -> tuple[list[BenchRun], list[BenchRun]]:
     """The other bench's healthy runs (:data:`HEALTHY_SEED`) and a healthy repeat
-    (:data:`REPEAT_SEED`), generated once per process (deterministic)."""
-    key = tuple(plans)
+    (:data:`REPEAT_SEED`) of the healthy ``variant``, generated once per process
+    (deterministic)."""
+    key = (variant, *plans)
     if key not in _HEALTHY_SETS:
         _HEALTHY_SETS[key] = tuple(generate_other_runs(
             Case(f'o_healthy_{seed}', 'control', (), {}, 0, seed, 'healthy', 'other'),
-            plans=plans) for seed in (HEALTHY_SEED, REPEAT_SEED))
+            plans=plans, variant=variant) for seed in (HEALTHY_SEED, REPEAT_SEED))
     return _HEALTHY_SETS[key]
 
 
-def _eta_v(changes: Mapping[str, Any]) -> float:
+def _eta_v(changes: Mapping[str, Any], variant: str = 'a') -> float:
     """Volumetric efficiency of the emulated pump at the nominal point (laminar + sqrt
     leakage with ``changes``): the comparable value of the candidate ``pump_leakage``."""
     from .other_bench import healthy_spec, steady_leakage_m3_per_s
 
-    spec = healthy_spec(**dict(changes))
+    spec = healthy_spec(variant=variant, **dict(changes))
     q = steady_leakage_m3_per_s(spec, NOMINAL_DP_PA)
     return 1.0 - q / (spec.pump_displacement_m3_per_rad * NOMINAL_SPEED_RAD_S)
 
@@ -784,15 +785,15 @@ def _leak(factor: float) -> dict[str, float]:
             'leak_turbulent_m3_per_s_sqrtpa': h.leak_turbulent_m3_per_s_sqrtpa * factor}
 
 
-def _leak_effect(factor: float) -> TrueEffect:
+def _leak_effect(factor: float, variant: str) -> TrueEffect:
     """The emulator's leakage x ``factor`` (laminar and sqrt(dp) alike): true names
     ``pump_leakage`` (value: the volumetric efficiency at the nominal point) and
     ``orifice_leakage`` (the library's sqrt(dp) law)."""
     alternatives = ('orifice_leakage',) if 'orifice_leakage' in EFFECTS else ()
-    return TrueEffect('pump_leakage', _eta_v(_leak(factor)), False, alternatives)
+    return TrueEffect('pump_leakage', _eta_v(_leak(factor), variant), False, alternatives)
 
 
-def other_cases() -> list[Case]:
+def other_cases(variant: str = 'a') -> list[Case]:
     """Cases on the independent bench (:mod:`sea_diagnosis.other_bench`).
 
     Every effect has a law unlike the candidate's; the healthy bench itself differs from
@@ -802,8 +803,10 @@ def other_cases() -> list[Case]:
     friction: the factor on every level; air: the free fraction at 1 atm; stiffness: true /
     calibrated; hysteresis: the Dahl band, N·m; delay: periods; backlash: the total play,
     rad; sensor dead band: the total width of its play, rad; amplifier gain: the factor;
-    current loop: its bandwidth, Hz).  The leakage is
-    named truly by either leakage law of the library (:attr:`TrueEffect.alternatives`).
+    current loop: its bandwidth, Hz), each on the healthy bench ``variant``
+    (:data:`~sea_diagnosis.other_bench.HEALTHY_VARIANTS`; the notes give bench ``a``'s
+    constants).  The leakage is named truly by either leakage law of the library
+    (:attr:`TrueEffect.alternatives`).
     An effect whose candidate (by the name given here) is not in the library is out of
     library: the current clip always (no candidate has a clip); dead band, hose
     compliance, backlash, amplifier gain, current loop and pump mechanical efficiency only
@@ -812,8 +815,10 @@ def other_cases() -> list[Case]:
     k_cal = 160.0
     nan = float('nan')
     singles: list[tuple[str, dict[str, Any], tuple[TrueEffect, ...], int, str]] = [
-        ('o_leakage_large', _leak(4.0), (_leak_effect(4.0),), 0, 'laminar + sqrt leakage x 4'),
-        ('o_leakage_small', _leak(2.0), (_leak_effect(2.0),), 0, 'laminar + sqrt leakage x 2'),
+        ('o_leakage_large', _leak(4.0), (_leak_effect(4.0, variant),), 0,
+         'laminar + sqrt leakage x 4'),
+        ('o_leakage_small', _leak(2.0), (_leak_effect(2.0, variant),), 0,
+         'laminar + sqrt leakage x 2'),
         ('o_air_2pct', {'air_fraction': 0.02}, (TrueEffect('entrained_air', 0.02, False),), 0,
          'polytropic n 1.2, dissolving above 30 bar'),
         ('o_air_3pct', {'air_fraction': 0.03}, (TrueEffect('entrained_air', 0.03, False),), 0,
@@ -870,12 +875,12 @@ def other_cases() -> list[Case]:
                           next(seeds), note, 'other'))
     leak_air = {**_leak(4.0), 'air_fraction': 0.02}
     cases.append(Case('o_leakage+air', 'combination',
-                      (_leak_effect(4.0), TrueEffect('entrained_air', 0.02, False)),
+                      (_leak_effect(4.0, variant), TrueEffect('entrained_air', 0.02, False)),
                       leak_air, 0, next(seeds),
                       'leakage x 4, air 2 %', 'other'))
     thesis = {**_leak(5.0), 'air_fraction': 0.02, **_scaled('vane', 10.0),
               'spring_deadband_rad': 1.0 / k_cal}
-    effects = [_leak_effect(5.0),
+    effects = [_leak_effect(5.0, variant),
                TrueEffect('entrained_air', 0.02, False),
                TrueEffect('actuator_friction', 10.0, False)]
     if 'sensor_play' in EFFECTS:
@@ -892,19 +897,24 @@ def other_cases() -> list[Case]:
 
 def generate_other_runs(case: Case, *, nominal: str = NOMINAL,
                         bag_dir: str | Path | None = None,
-                        plans: Mapping[str, ExperimentPlan] | None = None) -> list[BenchRun]:
-    """Play the experiment set on the independent bench with the case's changes, behind
+                        plans: Mapping[str, ExperimentPlan] | None = None,
+                        variant: str = 'a') -> list[BenchRun]:
+    """Play the experiment set on the independent bench (healthy ``variant``,
+    :data:`~sea_diagnosis.other_bench.HEALTHY_VARIANTS`) with the case's changes, behind
     the lab's driver and controller (nominal beliefs), written as bags and read back."""
     from sea_experiments.recording import write_record_bag
 
-    from .other_bench import OtherBench, healthy_spec
+    from .other_bench import HEALTHY_VARIANTS, OtherBench, healthy_spec
 
+    clash = sorted(set(case.overrides) & set(HEALTHY_VARIANTS.get(variant, {})))
+    if clash:  # the case's value would not mean what its true effect says
+        raise ValueError(f'{case.name}: healthy bench {variant!r} sets {clash[0]} too')
     nom = load_profile(nominal)
     runs = []
     for label, plan in (plans or experiment_plans()).items():
         params = bench.bench_plant(nominal, plan, {'sensors.seed': case.noise_seed})
         driver, controller = _lab_configs(nom, params, plan)
-        spec = healthy_spec(params, seed=case.noise_seed, **case.overrides)
+        spec = healthy_spec(params, variant, seed=case.noise_seed, **case.overrides)
         emulated = OtherBench(spec, 1.0 / contract.CONTROL_RATE_HZ_DEFAULT,
                               delay_periods=case.delay_periods)
         record = run_plan(plan, params, driver_overrides=driver,
@@ -941,6 +951,11 @@ class Calibration:
     floor
         The calibrated model's residual on the healthy held-out runs (:mod:`.floor`):
         the cases' verdicts are judged against it.
+    training_floor
+        The same on the healthy training runs (the calibration's in-sample figures).
+    variant
+        The healthy bench calibrated on (:data:`~sea_diagnosis.other_bench.HEALTHY_VARIANTS`):
+        the cases are played on it.
     """
 
     model: Any
@@ -952,6 +967,7 @@ class Calibration:
     terms: tuple[str, ...] = ()
     floor: Floor | None = None
     training_floor: Floor | None = None
+    variant: str = 'a'
 
     def to_dict(self) -> dict[str, Any]:
         model = self.model if isinstance(self.model, str) else (
@@ -961,7 +977,7 @@ class Calibration:
                 'healthy_verdict': self.healthy_verdict,
                 'healthy_gap_nominal': self.healthy_gap_nominal,
                 'healthy_gap_calibrated': self.healthy_gap_calibrated,
-                'terms': list(self.terms),
+                'terms': list(self.terms), 'healthy_bench': self.variant,
                 'floor': self.floor.to_dict() if self.floor is not None else None}
 
 
@@ -1007,8 +1023,10 @@ when the package has it, else ``diagnose``."""
 def calibrate_on_healthy(*, nominal: str = NOMINAL, bag_dir: str | Path | None = None,
                          out_dir: str | Path | None = None, method: str = 'auto',
                          jobs: int = 2, plans: Mapping[str, ExperimentPlan] | None = None,
-                         progress: Callable[[str], None] | None = None) -> Calibration:
-    """Calibrate the model on the other bench's healthy runs (:data:`HEALTHY_SEED`).
+                         progress: Callable[[str], None] | None = None,
+                         variant: str = 'a') -> Calibration:
+    """Calibrate the model on the other bench's healthy runs (:data:`HEALTHY_SEED`) of the
+    healthy ``variant``.
 
     The healthy runs are always diagnosed against ``nominal`` first: that is the gap
     "model vs healthy bench" before calibration.  ``method``: see
@@ -1019,7 +1037,8 @@ def calibrate_on_healthy(*, nominal: str = NOMINAL, bag_dir: str | Path | None =
     t0 = time.perf_counter()
     plans = plans or experiment_plans()
     healthy = Case('o_healthy', 'control', (), {}, 0, HEALTHY_SEED, 'healthy', 'other')
-    runs = generate_other_runs(healthy, nominal=nominal, bag_dir=bag_dir, plans=plans)
+    runs = generate_other_runs(healthy, nominal=nominal, bag_dir=bag_dir, plans=plans,
+                               variant=variant)
     train = [r.label for r, lab in zip(runs, plans) if lab in TRAIN]
     dg = diagnose(runs, nominal, train=train,
                   options=DiagnosisOptions(jobs=jobs, progress=progress))
@@ -1047,7 +1066,8 @@ def calibrate_on_healthy(*, nominal: str = NOMINAL, bag_dir: str | Path | None =
         if out_dir is not None:
             calibrated.write(Path(out_dir) / 'calibrated.yaml')
         model = calibrated.params
-        how = f'calibrate on the healthy training runs (seed {HEALTHY_SEED})'
+        how = (f'calibrate on the healthy training runs (healthy bench {variant}, seed '
+               f'{HEALTHY_SEED})')
         terms: tuple[str, ...] = tuple(
             f'{e.name} at bound' for e in calibrated.estimates if e.at_bound)
     elif method == 'none':
@@ -1069,7 +1089,7 @@ def calibrate_on_healthy(*, nominal: str = NOMINAL, bag_dir: str | Path | None =
                                        held_out=False, f_c_hz=analysis_band_hz(runs),
                                        provenance={'how': how})
     return Calibration(model, how, time.perf_counter() - t0, dg.verdict, gap_nominal,
-                       floor.excess_nrmse, terms, floor, training_floor)
+                       floor.excess_nrmse, terms, floor, training_floor, variant)
 
 
 def run_other_case(case: Case, calibration: Calibration, *,
@@ -1081,12 +1101,13 @@ def run_other_case(case: Case, calibration: Calibration, *,
     t0 = time.perf_counter()
     bag_dir = None if bag_root is None else Path(bag_root) / case.name
     plans = plans or experiment_plans()
-    runs = generate_other_runs(case, bag_dir=bag_dir, plans=plans)
+    runs = generate_other_runs(case, bag_dir=bag_dir, plans=plans, variant=calibration.variant)
     train = [r.label for r, lab in zip(runs, plans) if lab in TRAIN]
     dg = diagnose(runs, calibration.model, train=train, options=options,
                   floor=calibration.floor, training_floor=calibration.training_floor)
     scores = score_case(case, dg, runs[0].setup.control_period_s * 1e3)
-    change = bench_change(runs, *healthy_and_repeat(plans), analysis_band_hz(runs))
+    change = bench_change(runs, *healthy_and_repeat(plans, calibration.variant),
+                          analysis_band_hz(runs))
     scores['bench_change'] = change
     # what the experiments can see at all (not the diagnosis's doing): a change no
     # larger than the diagnosis's gap tolerance on every run is not scored as a miss
@@ -1108,9 +1129,10 @@ def run_other_case(case: Case, calibration: Calibration, *,
 
 
 def healthy_floor(model: str | Path | PlantParams, *,
-                  plans: Mapping[str, ExperimentPlan] | None = None) -> Floor:
+                  plans: Mapping[str, ExperimentPlan] | None = None,
+                  variant: str = 'a') -> Floor:
     """The floor of ``model`` on the other bench's healthy held-out runs: the one stored
-    in the profile when it has one, else measured on the healthy runs (seed
+    in the profile when it has one, else measured on the healthy runs of ``variant`` (seed
     :data:`HEALTHY_SEED`, regenerated: deterministic) the way ``calibrate`` does."""
     if isinstance(model, (str, Path)):
         stored = floor_of_profile(model)
@@ -1121,7 +1143,7 @@ def healthy_floor(model: str | Path | PlantParams, *,
         params = model
     plans = plans or experiment_plans()
     healthy = Case('o_healthy', 'control', (), {}, 0, HEALTHY_SEED, 'healthy', 'other')
-    runs = generate_other_runs(healthy, plans=plans)
+    runs = generate_other_runs(healthy, plans=plans, variant=variant)
     held = [r for r, lab in zip(runs, plans) if lab not in TRAIN]
     return measure_floor(held, params, f_c_hz=analysis_band_hz(runs), provenance={
         'how': f'the healthy runs (seed {HEALTHY_SEED}) held out of the calibration, '

@@ -4,6 +4,7 @@ written as bags with the bench withheld, and the delay case's physics in them.""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from sea_bag.record_bag import from_bag
 from sea_diagnosis.compare import analysis_band_hz
@@ -94,3 +95,21 @@ def test_bench_change_sees_a_stiffer_spring_and_not_a_third_healthy_seed() -> No
     assert set(changed) == {healthy[0].experiment}
     assert changed[healthy[0].experiment] > 0.1
     assert noise[healthy[0].experiment] < 0.03
+
+
+def test_another_labs_healthy_bench_differs_beyond_noise_and_refuses_a_clash() -> None:
+    """Healthy bench b (other constants in the same laws) is another bench: its open-loop
+    run differs from bench a beyond the 0.03 tolerance, where a third noise seed of a does
+    not (test above); a case that sets one of b's own constants is refused (its value
+    would not mean what its true effect says)."""
+    healthy, repeat = healthy_and_repeat(PLANS)
+    f_c = analysis_band_hz(healthy)
+    lab_b = Case('healthy_b', 'control', (), {}, 0, 33, '', 'other')
+    change = bench_change(generate_other_runs(lab_b, plans=PLANS, variant='b'), healthy,
+                          repeat, f_c)
+    assert change[healthy[0].experiment] > 0.03, change   # a third seed of a: < 0.03
+    clash = Case('clash', 'single', (), {'spring_softening_rad': 0.5}, 0, 33, '', 'other')
+    with pytest.raises(ValueError, match='spring_softening_rad'):
+        generate_other_runs(clash, plans=PLANS, variant='b')
+    with pytest.raises(ValueError, match='unknown healthy bench'):
+        generate_other_runs(lab_b, plans=PLANS, variant='z')

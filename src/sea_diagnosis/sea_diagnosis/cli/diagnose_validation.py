@@ -9,7 +9,9 @@ The harness itself is
 ``--bench exact`` (default): benches that are the model plus the drawn change.
 ``--bench other``: the independent emulator (:mod:`sea_diagnosis.other_bench`), calibrated
 first on its healthy runs (``--calibration``), then every case diagnosed against the
-calibrated model.  ``--quick``: a small case set (the tests' and a first look's).
+calibrated model; ``--healthy-bench b`` plays it all on another lab's healthy bench (other
+constants in the same laws, :data:`sea_diagnosis.other_bench.HEALTHY_VARIANTS`).
+``--quick``: a small case set (the tests' and a first look's).
 
 ``--rescore DIR``: no diagnosis; the stored results of an earlier run (``DIR/results.json``)
 get the verdicts of the floor rule (the fits are the stored ones; only the verdict rule
@@ -29,6 +31,7 @@ from typing import Any
 
 from sea_diagnosis.engine import DiagnosisOptions, default_progress
 from sea_diagnosis.floor import TRAINING_FLOOR_KEY, Floor, floor_of_profile
+from sea_diagnosis.other_bench import HEALTHY_VARIANTS
 from sea_diagnosis.validation import (
     CALIBRATION_METHODS,
     QUICK_EXACT,
@@ -82,6 +85,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--calibration', choices=CALIBRATION_METHODS, default='auto',
                         help='how the other bench is calibrated (default auto: calibrate when '
                              'installed, else the healthy runs diagnosed and folded in)')
+    parser.add_argument('--healthy-bench', choices=tuple(HEALTHY_VARIANTS), default='a',
+                        help='other bench: its healthy state (default a; b: another lab\'s, '
+                             'other friction, leakage, air and spring constants)')
     parser.add_argument('--calibrated', default=None, metavar='YAML',
                         help='other bench: diagnose against this calibrated profile (e.g. '
                              'OUT/calibration/calibrated.yaml of an earlier run) instead of '
@@ -98,7 +104,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.rescore:
         return _rescore(Path(args.rescore), args.calibrated)
     out = Path(args.out)
-    cases = other_cases() if args.bench == 'other' else draw_cases(args.seed)
+    cases = (other_cases(args.healthy_bench) if args.bench == 'other'
+             else draw_cases(args.seed))
     wanted = args.cases or (list(QUICK_OTHER if args.bench == 'other' else QUICK_EXACT)
                             if args.quick else None)
     if wanted:  # refused before anything is written
@@ -132,18 +139,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     t0 = time.perf_counter()
     calibration = None
     if args.bench == 'other' and args.calibrated:
-        floor = healthy_floor(args.calibrated)
+        floor = healthy_floor(args.calibrated, variant=args.healthy_bench)
         calibration = Calibration(load_profile(args.calibrated),
                                   f'given: {Path(args.calibrated).name}',
                                   healthy_gap_calibrated=floor.excess_nrmse, floor=floor,
                                   training_floor=floor_of_profile(args.calibrated,
-                                                                  TRAINING_FLOOR_KEY))
+                                                                  TRAINING_FLOOR_KEY),
+                                  variant=args.healthy_bench)
         print(f'[validation] diagnosing against {args.calibrated}', file=sys.stderr)
     elif args.bench == 'other':
         calibration = calibrate_on_healthy(
             bag_dir=None if bag_root is None else bag_root / 'o_healthy',
             out_dir=out / 'calibration', method=args.calibration, jobs=args.jobs,
-            progress=None if args.quiet else default_progress('calibration'))
+            progress=None if args.quiet else default_progress('calibration'),
+            variant=args.healthy_bench)
         print(f'[validation {time.perf_counter() - t0:7.1f} s] calibration: '
               f'{calibration.method}; healthy held-out excess NRMSE vs nominal '
               f'{calibration.healthy_gap_nominal:.3f}, vs calibrated '
