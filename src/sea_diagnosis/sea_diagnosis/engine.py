@@ -115,7 +115,8 @@ from .runner import simulate
 
 __all__ = ['AMBIGUOUS', 'EXPLAINED', 'NO_CHANGE', 'NO_GAP', 'PARTIAL', 'UNEXPLAINED',
            'CandidateFit', 'floor_verdict', 'Diagnosis', 'DiagnosisOptions', 'detection_limits',
-           'diagnose', 'drop_one_check', 'gap_left', 'ranks_on_held', 'split_runs']
+           'change_left', 'diagnose', 'drop_one_check', 'gap_left', 'ranks_on_held',
+           'split_runs']
 
 COMPONENT_STAGE = cand_lib.COMPONENTS + ('spring_stiffness',)
 """Candidates of the first stage with ``components_first``: the sizes a model of another
@@ -388,6 +389,24 @@ def ranks_on_held(evaluation: Evaluation, held: Sequence[str], train: Sequence[s
     return not gap_left(evaluation, train, gap_tol, train_floor)
 
 
+def change_left(evaluation: Evaluation, held: Sequence[str], train: Sequence[str],
+                gap_tol: float, held_floor: tuple[float, float] | None = None,
+                train_floor: tuple[float, float] | None = None) -> bool:
+    """Whether any run shows a change left to explain under ``evaluation``.
+
+    Against a floor and a training floor both known: the held-out runs' mean beyond the
+    floor's tolerance, or the training runs' mean beyond the training floor's
+    (:func:`gap_left`).  When neither is, what is left is the form gap the calibration
+    leaves on the healthy bench itself, there on a healthy repeat too: a term that mends
+    part of it names a change the bench did not make, so no step is taken and no term
+    kept on it.  Without both floors always True (the steps' own tests decide).
+    """
+    if held_floor is None or train_floor is None:
+        return True
+    return (gap_left(evaluation, held, gap_tol, held_floor)
+            or gap_left(evaluation, train, gap_tol, train_floor))
+
+
 def _share(before: float | None, after: float | None, floor: float, tol: float
            ) -> float | None:
     """Share of the change since calibration removed, ``(B - A) / (B - F)``; None when
@@ -467,6 +486,12 @@ class _Context:
         (:func:`ranks_on_held`)."""
         return ranks_on_held(evaluation, self.labels(self.held), self.labels(self.train),
                              self.options.gap_tol, self.held_floor, self.train_floor)
+
+    def change_left(self, evaluation: Evaluation) -> bool:
+        """Whether any run shows a change beyond its floor under ``evaluation``
+        (:func:`change_left`)."""
+        return change_left(evaluation, self.labels(self.held), self.labels(self.train),
+                           self.options.gap_tol, self.held_floor, self.train_floor)
 
     def detection_threshold(self, before: float | None = None) -> float:
         """The change a run must show to be seen (:func:`detection_limits`).
@@ -1074,6 +1099,10 @@ def _forward_selection(pool: _Pool, ctx: _Context, opts: DiagnosisOptions,
     within_tol = False
     for _round in range(3):  # forward steps, then swaps; again while a swap changed the set
         while len(terms) < max_terms and remaining:
+            if not ctx.change_left(current_eval):
+                say(f'step {step + 1}: no run shows a change beyond its floor '
+                    f'({Model(ctx.nominal, 0, tuple(terms)).label}): nothing to name')
+                break
             step += 1
             say(f'step {step}: fitting {len(remaining)} candidate(s) on top of '
                 f'{Model(ctx.nominal, 0, tuple(terms)).label}')
@@ -1210,7 +1239,9 @@ def drop_one_figures(ctx: _Context, opts: DiagnosisOptions, terms: Terms) -> lis
     values) against the model with all, on the held-out runs (on the training runs when
     a forward step would rank by them without it, :meth:`_Context.rank_on_held`), as the
     share removed (:func:`_removed`), and the BIC of the model without it minus the
-    final BIC.  ``passes``: share ``>= min_step_gain`` and ``ΔBIC >= bic_threshold``.
+    final BIC.  ``passes``: share ``>= min_step_gain`` and ``ΔBIC >= bic_threshold``, and
+    some run shows a change beyond its floor without it (:func:`change_left`: else it
+    mends only the form gap of the calibration).
     """
     held_lab, tr_lab = ctx.labels(ctx.held), ctx.labels(ctx.train)
     all_idx = list(range(len(ctx.runs)))
@@ -1225,10 +1256,12 @@ def drop_one_figures(ctx: _Context, opts: DiagnosisOptions, terms: Terms) -> lis
         lab = held_lab if on_held else tr_lab
         gain = _removed(without.excess(lab), full.excess(lab))
         d_bic = _bic(ctx, others) - bic_full
+        change = ctx.change_left(without)
         rows.append({'name': name, 'values': list(values),
                      'ranked_by': 'held-out' if on_held else 'training',
                      'gap_removed_given_others': gain, 'delta_bic_without': d_bic,
-                     'passes': bool(gain >= opts.min_step_gain
+                     'change_left_without': change,
+                     'passes': bool(change and gain >= opts.min_step_gain
                                     and d_bic >= opts.bic_threshold)})
     return rows
 
@@ -1285,6 +1318,7 @@ def _drop_one_check(pool: _Pool, ctx: _Context, opts: DiagnosisOptions, terms: T
         say('drop-one check: ' + '; '.join(
             f'{r["name"]} {100 * r["gap_removed_given_others"]:.0f} % of the '
             f'{r["ranked_by"]} gap, ΔBIC without it {r["delta_bic_without"]:+.1f}'
+            + ('' if r['change_left_without'] else ', no change beyond the floors without it')
             + ('' if r['passes'] else ' (fails)') for r in rows))
         if not failing:
             break

@@ -10,8 +10,8 @@ import pytest
 
 from sea_diagnosis.calibrate import CalParam, calibrate, default_parameters
 from sea_diagnosis.candidates import ParamDef
-from sea_diagnosis.engine import NO_GAP, DiagnosisOptions, diagnose
-from sea_diagnosis.floor import TRAINING_FLOOR_KEY, floor_of_profile
+from sea_diagnosis.engine import NO_CHANGE, NO_GAP, DiagnosisOptions, diagnose
+from sea_diagnosis.floor import TRAINING_FLOOR_KEY, floor_of_profile, measure_floor
 from sea_diagnosis.validation import Case, generate_runs
 from sea_experiments.experiments import build_plan
 from sea_plant_sim.params import load_profile, profile_calibration
@@ -19,8 +19,8 @@ from sea_plant_sim.params import load_profile, profile_calibration
 BENCH = {'amplifier.gain_error': 0.85, 'fluid.air_fraction': 0.02}
 
 
-def _healthy(seed: int):
-    plans = {'open_loop': build_plan('open_loop_sines', {
+def _healthy(seed: int, label: str = 'open_loop'):
+    plans = {label: build_plan('open_loop_sines', {
         'n_sines': 2, 'sine_duration_s': 1.5, 'rest_s': 0.3, 'settle_s': 0.3,
         'amplitude_law_nm_hz': 2.0})}
     return generate_runs(Case('healthy', 'control', (), BENCH, 0, seed), nominal='as_built',
@@ -138,3 +138,23 @@ def test_floor_is_measured_on_held_out_runs_stored_and_read_back_by_diagnose(run
     # without held-out runs the fitted ones give it, flagged in-sample
     insample = calibrate(runs, 'as_built', parameters=_two(base), jobs=1, fit_delay=False)
     assert insample.floor is not None and not insample.floor.held_out
+
+
+def test_a_repeat_at_both_floors_names_nothing_where_the_held_out_floor_alone_would():
+    """A model that leaves a form gap on the healthy bench (``as_built`` against a bench
+    with 0.85 amplifier gain and 2 % air), its floors measured on healthy runs: a repeat
+    (other noise seeds) at both floors is *no change since calibration* with no step
+    taken.  With the held-out floor alone, a candidate that mends that form gap is
+    named on a bench that did not change (the rule's reason, ``engine.change_left``)."""
+    model = load_profile('as_built')
+    floor = measure_floor(_healthy(5), model)
+    training_floor = measure_floor(_healthy(4), model, held_out=False)
+    today = _healthy(6) + _healthy(7, 'repeat')   # the first trains, the repeat is held out
+    opts = DiagnosisOptions(jobs=1, candidates=('amplifier_gain', 'entrained_air'),
+                            detection_limits=False)
+    assert floor.excess_nrmse > 0.1          # a form gap far above gap_tol
+    dg = diagnose(today, model, options=opts, floor=floor, training_floor=training_floor,
+                  keep_signals=False)
+    assert dg.verdict == NO_CHANGE and not dg.selected and not dg.steps
+    named = diagnose(today, model, options=opts, floor=floor, keep_signals=False)
+    assert named.selected and named.verdict != NO_CHANGE

@@ -15,6 +15,7 @@ from sea_diagnosis.engine import (
     DiagnosisOptions,
     Evaluation,
     _verdict,
+    change_left,
     gap_left,
     ranks_on_held,
 )
@@ -161,3 +162,17 @@ def test_training_runs_rank_only_where_they_changed_since_calibration() -> None:
     # without a floor (exact form): the held-out runs within gap_tol hand over to training
     assert not ranks_on_held(_split(0.02, 0.05), ['b'], ['a'], 0.03)
     assert ranks_on_held(_split(0.05, 0.05), ['b'], ['a'], 0.03)
+
+
+def test_nothing_is_named_where_no_run_changed_beyond_its_floor() -> None:
+    """Another lab's healthy bench (floor 0.097 ± 0.025, training floor 0.058 ± 0.013): a
+    healthy repeat at both floors leaves no change to explain, so no step is taken (a
+    term mending a tenth of that form gap had been named on a control); a change on
+    either side is one; without both floors the steps' own tests decide."""
+    held_f, train_f = (0.097, 0.025), (0.058, 0.013)
+    assert not change_left(_split(0.097, 0.058), ['b'], ['a'], 0.03, held_f, train_f)
+    assert not change_left(_split(0.120, 0.070), ['b'], ['a'], 0.03, held_f, train_f)
+    assert change_left(_split(0.097, 0.080), ['b'], ['a'], 0.03, held_f, train_f)
+    assert change_left(_split(0.130, 0.058), ['b'], ['a'], 0.03, held_f, train_f)
+    assert change_left(_split(0.097, 0.058), ['b'], ['a'], 0.03, held_f, None)
+    assert change_left(_split(0.01, 0.01), ['b'], ['a'], 0.03)
