@@ -62,6 +62,7 @@ from sea_plant_sim.params import (
     K_AF_WC,
     K_AF_WST,
     K_AIR_N,
+    K_AIR_PSOL,
     K_AIR_R,
     K_B_KNEE,
     K_BACKLASH,
@@ -251,8 +252,10 @@ def rhs(x: np.ndarray, u: np.ndarray, k: np.ndarray, f: np.ndarray, jm: np.ndarr
     s_b = k[K_THALF] - thv
     vol_a = k[K_V_LINE] + d_a * (s_a if s_a > 0.0 else 0.0)
     vol_b = k[K_V_LINE] + d_a * (s_b if s_b > 0.0 else 0.0)
-    beta_a, dbeta_a = bulk_modulus(pa, k[K_BETA_L], k[K_AIR_R], k[K_AIR_N], k[K_P0])
-    beta_b, dbeta_b = bulk_modulus(pb, k[K_BETA_L], k[K_AIR_R], k[K_AIR_N], k[K_P0])
+    beta_a, dbeta_a = bulk_modulus(pa, k[K_BETA_L], k[K_AIR_R], k[K_AIR_N], k[K_P0],
+                                   k[K_AIR_PSOL])
+    beta_b, dbeta_b = bulk_modulus(pb, k[K_BETA_L], k[K_AIR_R], k[K_AIR_N], k[K_P0],
+                                   k[K_AIR_PSOL])
     h_a = beta_a / (pa * vol_a)
     h_b = beta_b / (pb * vol_b)
     f[X_YA] = h_a * q_a

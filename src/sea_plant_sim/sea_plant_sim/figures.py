@@ -37,7 +37,8 @@ def _beta(params: PlantParams, p_pa: float) -> float:
     v = params.values
     air = v['fluid.air_fraction']
     beta, _ = bulk_modulus(p_pa, v['fluid.liquid_bulk_modulus_pa'], air / (1.0 - air),
-                           v['fluid.air_polytropic_index'], v['fluid.reference_pressure_pa'])
+                           v['fluid.air_polytropic_index'], v['fluid.reference_pressure_pa'],
+                           v['fluid.air_dissolution_pressure_pa'])
     return beta
 
 

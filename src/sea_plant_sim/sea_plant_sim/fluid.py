@@ -3,15 +3,22 @@
 The numba functions return a value and its derivative, because the implicit
 integrator needs the Jacobian.  Pressures are absolute (Pa).
 
-Mixture bulk modulus (Simscape isothermal-liquid law, no air dissolution): per
-unit liquid volume at the reference pressure ``p0`` the liquid occupies
-``e = exp(-(p - p0)/beta_L)`` and the air ``g = R (p0/p)^(1/n)``, with
-``R = alpha/(1 - alpha)`` the air-to-liquid volume ratio at ``p0``.  Then
+Mixture bulk modulus (Simscape isothermal-liquid law): per unit liquid volume at
+the reference pressure ``p0`` the liquid occupies ``e = exp(-(p - p0)/beta_L)`` and
+the free air ``g = R theta(p) (p0/p)^(1/n)``, with ``R = alpha/(1 - alpha)`` the
+air-to-liquid volume ratio at ``p0``.  Without dissolution ``theta = 1`` and
 
     beta = (e + g) / (e/beta_L + g/(n p))
 
 which tends to ``n p`` as ``p -> 0``: the pressure equation slows down as the
-pressure falls, and the air swells.
+pressure falls, and the air swells.  With dissolution (Simscape's "entrained air as a
+function of pressure": all of it dissolved at ``p_sol``) the free share ``theta``
+falls from 1 at ``p0`` to 0 at ``p_sol``; here as ``((p_sol - p)/(p_sol - p0))^2``
+rather than Simscape's straight line, so that the bulk modulus stays continuous at
+``p_sol``.  Air going into solution as the pressure rises is volume lost, so the
+mixture is *softer* than the free air alone between ``p0`` and ``p_sol``
+(``-dv/dp`` gains ``-R (p0/p)^(1/n) theta'``) and as stiff as the liquid above it.
+The solution is in equilibrium at every instant (no dissolution time constant).
 """
 
 from __future__ import annotations
@@ -21,15 +28,31 @@ import math
 import numba as nb
 
 __all__ = [
-    'accumulator_pressure', 'bulk_modulus', 'check_valve_flow', 'hose_loss_figures',
-    'specific_volume',
+    'accumulator_pressure', 'bulk_modulus', 'check_valve_flow', 'free_air_share',
+    'hose_loss_figures', 'specific_volume',
 ]
 
 
 @nb.njit(cache=True, inline='always', error_model='numpy')
+def free_air_share(p_pa: float, p0_pa: float, p_sol_pa: float
+                   ) -> tuple[float, float, float]:
+    """Share of the entrained air still free at ``p_pa`` and its first two pressure
+    derivatives (``theta``, ``theta'``, ``theta''``); ``p_sol_pa <= p0_pa``: no
+    dissolution (1, 0, 0)."""
+    if p_sol_pa <= p0_pa or p_pa <= p0_pa:
+        return 1.0, 0.0, 0.0
+    if p_pa >= p_sol_pa:
+        return 0.0, 0.0, 0.0
+    span = p_sol_pa - p0_pa
+    x = (p_sol_pa - p_pa) / span
+    return x * x, -2.0 * x / span, 2.0 / (span * span)
+
+
+@nb.njit(cache=True, inline='always', error_model='numpy')
 def bulk_modulus(p_pa: float, beta_l_pa: float, air_ratio: float, n_air: float,
-                 p0_pa: float) -> tuple[float, float]:
-    """Mixture bulk modulus and its pressure derivative.
+                 p0_pa: float, p_sol_pa: float) -> tuple[float, float]:
+    """Mixture bulk modulus and its pressure derivative (``p_sol_pa``: the pressure at
+    which all entrained air is dissolved, 0 for no dissolution).
 
     Returns
     -------
@@ -37,23 +60,28 @@ def bulk_modulus(p_pa: float, beta_l_pa: float, air_ratio: float, n_air: float,
     """
     e = math.exp(-(p_pa - p0_pa) / beta_l_pa)
     if n_air == 1.0:
-        g = air_ratio * p0_pa / p_pa
+        g0 = air_ratio * p0_pa / p_pa
     else:
-        g = air_ratio * math.exp(math.log(p0_pa / p_pa) / n_air)
+        g0 = air_ratio * math.exp(math.log(p0_pa / p_pa) / n_air)
+    th, dth, ddth = free_air_share(p_pa, p0_pa, p_sol_pa)
+    g = g0 * th
     num = e + g
-    den = e / beta_l_pa + g / (n_air * p_pa)
+    # -dv/dp and its derivative, with d(g0)/dp = -g0 / (n p)
+    den = e / beta_l_pa + g / (n_air * p_pa) - g0 * dth
+    dden = (-e / (beta_l_pa * beta_l_pa) - g * (1.0 + n_air) / (n_air * n_air * p_pa * p_pa)
+            + 2.0 * g0 * dth / (n_air * p_pa) - g0 * ddth)
     beta = num / den
-    dden = -e / (beta_l_pa * beta_l_pa) - g * (1.0 + n_air) / (n_air * n_air * p_pa * p_pa)
     dbeta = -1.0 - beta * dden / den
     return beta, dbeta
 
 
 @nb.njit(cache=True, error_model='numpy')
 def specific_volume(p_pa: float, beta_l_pa: float, air_ratio: float, n_air: float,
-                    p0_pa: float) -> float:
+                    p0_pa: float, p_sol_pa: float) -> float:
     """Volume of the mixture per unit liquid volume at ``p0`` (``e + g``)."""
+    th, _, _ = free_air_share(p_pa, p0_pa, p_sol_pa)
     return (math.exp(-(p_pa - p0_pa) / beta_l_pa)
-            + air_ratio * math.exp(math.log(p0_pa / p_pa) / n_air))
+            + air_ratio * th * math.exp(math.log(p0_pa / p_pa) / n_air))
 
 
 @nb.njit(cache=True, inline='always', error_model='numpy')

@@ -160,6 +160,10 @@ _TABLE = [
           'entrained air volume fraction at the reference pressure', 0.0, 0.5),
     _spec('fluid.air_polytropic_index', 1.0, '-', 'air polytropic index (1 = isothermal)',
           1.0, 1.4),
+    _spec('fluid.air_dissolution_pressure_pa', 0.0, 'Pa',
+          'absolute pressure at which all entrained air is dissolved (the free share '
+          'falls from 1 at the reference pressure to 0 there, in equilibrium); 0: none',
+          0.0, 1e8),
     _spec('fluid.reference_pressure_pa', P_ATM_PA, 'Pa', 'reference pressure of the air fraction',
           0.0, gt=True),
     _spec('fluid.vapour_pressure_pa', 2.0e3, 'Pa',
@@ -269,7 +273,7 @@ _KERNEL_NAMES = (
     'MODE_FIXED', 'JO', 'MGL', 'BO', 'K_KNEE', 'B_KNEE', 'K_LC', 'L_GRF', 'THETA_O0',
     'ENC_M', 'ENC_S', 'ENC_O', 'LC_SENS', 'LC_LEVER', 'LC_OFF', 'LC_NOISE',
     'PR_SENS', 'PR_OFF', 'PR_NOISE', 'CM_SENS', 'CM_NOISE', 'SUBSTEPS',
-    'K_ORIF', 'P_ORIF', 'BACKLASH', 'DEADBAND', 'PLAY',
+    'K_ORIF', 'P_ORIF', 'BACKLASH', 'DEADBAND', 'PLAY', 'AIR_PSOL',
 )
 N_KERNEL = len(_KERNEL_NAMES)
 """Length of the kernel parameter vector."""
@@ -285,7 +289,7 @@ N_KERNEL = len(_KERNEL_NAMES)
  K_MODE_FIXED, K_JO, K_MGL, K_BO, K_K_KNEE, K_B_KNEE, K_K_LC, K_L_GRF, K_THETA_O0,
  K_ENC_M, K_ENC_S, K_ENC_O, K_LC_SENS, K_LC_LEVER, K_LC_OFF, K_LC_NOISE,
  K_PR_SENS, K_PR_OFF, K_PR_NOISE, K_CM_SENS, K_CM_NOISE, K_SUBSTEPS,
- K_K_ORIF, K_P_ORIF, K_BACKLASH, K_DEADBAND, K_PLAY) = range(N_KERNEL)
+ K_K_ORIF, K_P_ORIF, K_BACKLASH, K_DEADBAND, K_PLAY, K_AIR_PSOL) = range(N_KERNEL)
 assert all(globals()['K_' + n] == i for i, n in enumerate(_KERNEL_NAMES))
 
 
@@ -643,6 +647,7 @@ class PlantParams:
         air = v['fluid.air_fraction']
         k[K_AIR_R] = air / (1.0 - air)
         k[K_AIR_N] = v['fluid.air_polytropic_index']
+        k[K_AIR_PSOL] = v['fluid.air_dissolution_pressure_pa']
         k[K_P0] = v['fluid.reference_pressure_pa']
         k[K_P_VAP] = v['fluid.vapour_pressure_pa']
         k[K_LN_P_VAP] = math.log(v['fluid.vapour_pressure_pa'])

@@ -55,7 +55,7 @@ def _orifice_flow(p_on, p_off, pa_pa: float, pb_pa: float) -> float:
     from sea_plant_sim.params import K_AIR_N, K_AIR_R, K_BETA_L, K_DA, K_P0, K_THALF
 
     k = p_on.kernel
-    beta, _ = bulk_modulus(pa_pa, k[K_BETA_L], k[K_AIR_R], k[K_AIR_N], k[K_P0])
+    beta, _ = bulk_modulus(pa_pa, k[K_BETA_L], k[K_AIR_R], k[K_AIR_N], k[K_P0], 0.0)
     vol = k[K_V_LINE] + k[K_DA] * k[K_THALF]
     rate = _line_a_flow(p_off, pa_pa, pb_pa) - _line_a_flow(p_on, pa_pa, pb_pa)
     return rate * pa_pa * vol / beta

@@ -8,7 +8,12 @@ from scipy.optimize import brentq
 
 from sea_plant_sim.dynamics import X_VACC
 from sea_plant_sim.figures import holding_point, static_holding_current
-from sea_plant_sim.fluid import bulk_modulus, hose_loss_figures
+from sea_plant_sim.fluid import (
+    bulk_modulus,
+    free_air_share,
+    hose_loss_figures,
+    specific_volume,
+)
 from sea_plant_sim.friction import stribeck_torque
 from sea_plant_sim.params import load_profile
 from sea_plant_sim.plant import Plant
@@ -138,18 +143,18 @@ def test_accumulator_empties_through_the_external_leakage():
 
 def test_bulk_modulus_law():
     beta_l, p0 = 3e9, 101325.0
-    beta, dbeta = bulk_modulus(2e6, beta_l, 0.0, 1.0, p0)
+    beta, dbeta = bulk_modulus(2e6, beta_l, 0.0, 1.0, p0, 0.0)
     assert beta == pytest.approx(beta_l) and dbeta == pytest.approx(0.0, abs=1e-9)
     ratio = 0.005 / 0.995
-    beta0, _ = bulk_modulus(p0, beta_l, ratio, 1.0, p0)
+    beta0, _ = bulk_modulus(p0, beta_l, ratio, 1.0, p0, 0.0)
     assert beta0 == pytest.approx((1 + ratio) / (1 / beta_l + ratio / p0))
     for p in (1e3, 1e5, 5e5, 3e6):
-        b, db = bulk_modulus(p, beta_l, ratio, 1.0, p0)
+        b, db = bulk_modulus(p, beta_l, ratio, 1.0, p0, 0.0)
         h = p * 1e-6
-        num = (bulk_modulus(p + h, beta_l, ratio, 1.0, p0)[0]
-               - bulk_modulus(p - h, beta_l, ratio, 1.0, p0)[0]) / (2 * h)
+        num = (bulk_modulus(p + h, beta_l, ratio, 1.0, p0, 0.0)[0]
+               - bulk_modulus(p - h, beta_l, ratio, 1.0, p0, 0.0)[0]) / (2 * h)
         assert db == pytest.approx(num, rel=1e-5)
-    low, _ = bulk_modulus(1.0, beta_l, ratio, 1.0, p0)
+    low, _ = bulk_modulus(1.0, beta_l, ratio, 1.0, p0, 0.0)
     assert low / 1.0 == pytest.approx(1.0, rel=3e-3)  # beta -> n p as p -> 0
 
 
@@ -163,3 +168,29 @@ def test_hose_loss_is_negligible_but_not_laminar_at_gait_speed():
         128 * 1070 * 1.657e-6 * 0.6 / (math.pi * 0.006 ** 4))
     assert fig['drop_pa'] < 1.0 * BAR
     assert fig['laminar_drop_pa'] < 0.1 * BAR
+
+
+def test_dissolving_air_softens_the_mixture_below_p_sol_and_vanishes_above():
+    """Air that goes into solution as the pressure rises (all of it at 30 bar): the
+    bulk modulus is -v / (dv/dp) of the mixture's own specific volume, its derivative
+    is exact, the mixture is softer below 30 bar than its free air alone would make it
+    (dissolving air is volume lost), continuous at 30 bar and pure liquid above."""
+    beta_l, p0, p_sol, n = 3e9, 101325.0, 30e5, 1.2
+    ratio = 0.02 / 0.98
+    for p in (2e5, 8e5, 15e5, 25e5, 29.9e5, 40e5):
+        b, db = bulk_modulus(p, beta_l, ratio, n, p0, p_sol)
+        h = p * 1e-6
+        dv = (specific_volume(p + h, beta_l, ratio, n, p0, p_sol)
+              - specific_volume(p - h, beta_l, ratio, n, p0, p_sol)) / (2 * h)
+        assert b == pytest.approx(-specific_volume(p, beta_l, ratio, n, p0, p_sol) / dv,
+                                  rel=1e-5)
+        num = (bulk_modulus(p + h, beta_l, ratio, n, p0, p_sol)[0]
+               - bulk_modulus(p - h, beta_l, ratio, n, p0, p_sol)[0]) / (2 * h)
+        assert db == pytest.approx(num, rel=1e-4, abs=1e-3)
+        if p < p_sol:   # softer than its free air alone, held undissolved
+            free = ratio * free_air_share(p, p0, p_sol)[0]
+            assert b < bulk_modulus(p, beta_l, free, n, p0, 0.0)[0]
+    below = bulk_modulus(p_sol * (1 - 1e-9), beta_l, ratio, n, p0, p_sol)[0]
+    above = bulk_modulus(p_sol * (1 + 1e-9), beta_l, ratio, n, p0, p_sol)[0]
+    assert below == pytest.approx(above, rel=1e-6)
+    assert bulk_modulus(40e5, beta_l, ratio, n, p0, p_sol)[0] == pytest.approx(beta_l, rel=1e-3)

@@ -52,8 +52,8 @@ def _hydraulic_energy(p_pa, vol_m3, params, p_ref):
     def u(q):
         return -(q + beta_l) * math.exp(-(q - p0) / beta_l) + ratio * p0 * math.log(q)
 
-    v_p = specific_volume(p_pa, beta_l, ratio, 1.0, p0)
-    v_ref = specific_volume(p_ref, beta_l, ratio, 1.0, p0)
+    v_p = specific_volume(p_pa, beta_l, ratio, 1.0, p0, 0.0)
+    v_ref = specific_volume(p_ref, beta_l, ratio, 1.0, p0, 0.0)
     return vol_m3 / v_p * (u(p_pa) - u(p_ref) + p_ref * (v_p - v_ref))
 
 
