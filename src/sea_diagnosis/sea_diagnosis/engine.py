@@ -29,8 +29,11 @@ YAML plus overrides) and returns a :class:`Diagnosis`:
    -bic_threshold`` on the training runs *and* at least ``min_step_gain`` of the
    current gap removed (held-out, or training as in the ranking).  The remaining
    candidates are refitted on top of the new model, and so on (at most
-   ``max_terms``).  After each addition all selected terms are refitted together (one
-   Jacobi pass).  When no single candidate earns its place, *pairs* are tried
+   ``max_terms``).  Against a model with a floor and a training floor, no step is taken
+   while neither the held-out nor the training runs lie beyond their floor's tolerance
+   (:func:`change_left`): what is left then is the calibration's form gap.  After each
+   addition all selected terms are refitted together (one Jacobi pass).  When no
+   single candidate earns its place, *pairs* are tried
    (complementary effects: one mends the training runs, the other the held-out ones,
    and neither passes both tests alone).  When nothing more is added, a *swap pass*
    tries the plausible candidates in the place of each selected term (a look-alike
@@ -43,8 +46,9 @@ YAML plus overrides) and returns a :class:`Diagnosis`:
    given the others, as a forward step would (``min_step_gain`` of the gap of the final
    model without it: held-out, or training when the held-out runs show no significant
    gap without it, and ``ΔBIC >= bic_threshold`` between the model without it and the
-   final one).  A pair is accepted on its joint gain, and a term refitted beside later
-   ones can lose its work to them; such a term is dropped (the weakest first, the rest
+   final one; against both floors, some run beyond its floor without it).  A pair is
+   accepted on its joint gain, and a term refitted beside later ones can lose its work
+   to them; such a term is dropped (the weakest first, the rest
    refitted, the check repeated), and the summary names it.  What it had taken is left
    to the verdict as residual.
 5. **Verdict.**  ``no_significant_gap`` (the nominal model reproduces every run within
