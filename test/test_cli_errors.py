@@ -180,6 +180,8 @@ def test_diagnose_refuses_bad_input(make, args, words, tmp_path):
     (['--jobs', '0'], ['--jobs', 'must be >= 1']),
     (['--bench', 'other', '--calibrated', 'nowhere.yaml'], ['nowhere.yaml']),
     (['--bench', 'other', '--quick', '--cases', 'no_such_case'], ['no_such_case']),
+    (['--bench', 'other', '--healthy-bench', 'z'], ['--healthy-bench', 'z']),
+    (['--healthy-bench', 'b'], ['--healthy-bench', '--bench other']),
 ])
 def test_diagnose_validation_refuses_bad_input(args, words, tmp_path):
     proc = _run('sea_diagnosis', 'diagnose_validation',

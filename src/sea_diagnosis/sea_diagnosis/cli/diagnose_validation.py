@@ -103,6 +103,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.rescore:
         return _rescore(Path(args.rescore), args.calibrated)
+    if args.healthy_bench != 'a' and args.bench != 'other':
+        return fail('--healthy-bench: the exact-form benches have no other healthy state '
+                    '(give --bench other)')
     out = Path(args.out)
     cases = (other_cases(args.healthy_bench) if args.bench == 'other'
              else draw_cases(args.seed))
