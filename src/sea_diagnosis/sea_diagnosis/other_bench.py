@@ -326,13 +326,26 @@ HEALTHY_VARIANTS: dict[str, dict[str, float]] = {
         # a noisier load-cell amplifier
         'load_cell_noise_v': 0.003,
     },
+    'c': {
+        # the other way from b: a narrower vane hump and stiffer bristles, a narrower
+        # pump hump, the sqrt(dp) leakage sharp down to 0.03 bar
+        'vane_stribeck_rad_s': 0.04, 'vane_sigma0_nm_per_rad': 5.0e4,
+        'pump_stribeck_rad_s': 1.5, 'leak_transition_pa': 3.0e3,
+        # air nearer isothermal, dissolving only from 40 bar
+        'air_polytropic_index': 1.1, 'air_dissolve_pressure_pa': 40e5,
+        # a nearly linear spring with little damping and a stiffer Dahl loop
+        'spring_softening_rad': 4.0, 'spring_damping_nm_s_per_rad': 0.15,
+        'spring_dahl_stiffness_nm_per_rad': 1000.0,
+        'load_cell_noise_v': 0.0015,
+    },
 }
 """Healthy benches of the same sizes with other constants in the same laws.
 
-``a`` is the emulator's own healthy bench; ``b`` another lab's, which differs from it in
-the laws' form constants (Stribeck widths, bristle stiffness, the leakage's laminar /
-sqrt transition, the air's index and dissolution, the spring's softening and damping),
-so a diagnosis that was tuned to ``a`` meets a healthy bench it has not seen.  A variant
+``a`` is the emulator's own healthy bench; ``b`` and ``c`` other labs', which differ
+from it in the laws' form constants (Stribeck widths, bristle stiffness, the leakage's
+laminar / sqrt transition, the air's index and dissolution, the spring's softening and
+damping), ``b`` softer and wider, ``c`` the other way, so a diagnosis that was tuned to
+``a`` meets healthy benches it has not seen.  A variant
 changes no field a validation case sets (the cases' levels, air fraction, Dahl band,
 dead band, backlash, gain, current loop, pressure friction keep their meaning on it)."""
 

@@ -9,8 +9,8 @@ The harness itself is
 ``--bench exact`` (default): benches that are the model plus the drawn change.
 ``--bench other``: the independent emulator (:mod:`sea_diagnosis.other_bench`), calibrated
 first on its healthy runs (``--calibration``), then every case diagnosed against the
-calibrated model; ``--healthy-bench b`` plays it all on another lab's healthy bench (other
-constants in the same laws, :data:`sea_diagnosis.other_bench.HEALTHY_VARIANTS`).
+calibrated model; ``--healthy-bench b`` (or ``c``) plays it all on another lab's healthy
+bench (other constants in the same laws, :data:`sea_diagnosis.other_bench.HEALTHY_VARIANTS`).
 ``--quick``: a small case set (the tests' and a first look's).
 
 ``--rescore DIR``: no diagnosis; the stored results of an earlier run (``DIR/results.json``)
@@ -86,7 +86,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help='how the other bench is calibrated (default auto: calibrate when '
                              'installed, else the healthy runs diagnosed and folded in)')
     parser.add_argument('--healthy-bench', choices=tuple(HEALTHY_VARIANTS), default='a',
-                        help='other bench: its healthy state (default a; b: another lab\'s, '
+                        help='other bench: its healthy state (default a; b, c: other labs\', '
                              'other friction, leakage, air and spring constants)')
     parser.add_argument('--calibrated', default=None, metavar='YAML',
                         help='other bench: diagnose against this calibrated profile (e.g. '
