@@ -345,9 +345,9 @@ HEALTHY_VARIANTS: dict[str, dict[str, float]] = {
 from it in the laws' form constants (Stribeck widths, bristle stiffness, the leakage's
 laminar / sqrt transition, the air's index and dissolution, the spring's softening and
 damping), ``b`` softer and wider, ``c`` the other way, so a diagnosis that was tuned to
-``a`` meets healthy benches it has not seen.  A variant
-changes no field a validation case sets (the cases' levels, air fraction, Dahl band,
-dead band, backlash, gain, current loop, pressure friction keep their meaning on it)."""
+``a`` meets healthy benches it has not seen.  A variant changes no field a validation
+case sets (the cases' levels, air fraction, Dahl band, dead band, backlash, gain,
+current loop, pressure friction keep their meaning on it)."""
 
 
 def healthy_spec(sizes: PlantParams | None = None, variant: str = 'a',
