@@ -355,10 +355,15 @@ def healthy_spec(sizes: PlantParams | None = None, variant: str = 'a',
     """The healthy emulated bench, sized from ``sizes`` (default: the ``as_built``
     profile's components and sensors) with this bench's own effect laws, their
     constants those of the healthy ``variant`` (:data:`HEALTHY_VARIANTS`), then
-    ``changes``."""
+    ``changes``, which may not set a constant of the variant (a change would then not mean
+    what it says on the bench it is played on)."""
     if variant not in HEALTHY_VARIANTS:
         raise ValueError(f'unknown healthy bench {variant!r} (known: '
                          f'{", ".join(HEALTHY_VARIANTS)})')
+    clash = sorted(set(changes) & set(HEALTHY_VARIANTS[variant]))
+    if clash:
+        raise ValueError(f'healthy bench {variant!r} sets {clash[0]} itself: a change of '
+                         'it would not mean what it says there')
     from sea_plant_sim.params import load_profile
 
     p = sizes if sizes is not None else load_profile('as_built')

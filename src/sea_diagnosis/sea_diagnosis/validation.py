@@ -904,11 +904,8 @@ def generate_other_runs(case: Case, *, nominal: str = NOMINAL,
     the lab's driver and controller (nominal beliefs), written as bags and read back."""
     from sea_experiments.recording import write_record_bag
 
-    from .other_bench import HEALTHY_VARIANTS, OtherBench, healthy_spec
+    from .other_bench import OtherBench, healthy_spec
 
-    clash = sorted(set(case.overrides) & set(HEALTHY_VARIANTS.get(variant, {})))
-    if clash:  # the case's value would not mean what its true effect says
-        raise ValueError(f'{case.name}: healthy bench {variant!r} sets {clash[0]} too')
     nom = load_profile(nominal)
     runs = []
     for label, plan in (plans or experiment_plans()).items():
