@@ -16,6 +16,8 @@ State vector ``x`` (float64, length :data:`NX`), indices ``X_*``:
 10    ``X_Z``             spring hysteresis (Dahl) torque, N m
 11    ``X_FV``            vane friction: Stribeck-hump part after the frictional
                           memory lag, N m
+12    ``X_ZV``            vane friction: Coulomb part as a Dahl bristle (presliding),
+                          N m; 0 when presliding is off
 ====  ==================  =======================================================
 
 The pressures are integrated as logarithms: ``d ln p/dt = beta(p)/(p V) (Q_in - dV/dt)``,
@@ -57,6 +59,7 @@ from sea_plant_sim.params import (
     K_ACC_N,
     K_AF_A,
     K_AF_F,
+    K_AF_SIGMA,
     K_AF_TAU,
     K_AF_TC,
     K_AF_WC,
@@ -125,13 +128,13 @@ from sea_plant_sim.params import (
 __all__ = [
     'NX', 'NU', 'NTRUTH', 'GAMMA', 'amplifier_command', 'advance_period', 'initial_state',
     'make_workspace', 'rhs', 'ros2_step', 'truth', 'X_I', 'X_THP', 'X_WP', 'X_YA', 'X_YB',
-    'X_THV', 'X_WV', 'X_THO', 'X_WO', 'X_VACC', 'X_Z', 'X_FV', 'U_ICMD', 'U_EN', 'U_TEXT', 'U_FH',
-    'U_FV',
+    'X_THV', 'X_WV', 'X_THO', 'X_WO', 'X_VACC', 'X_Z', 'X_FV', 'X_ZV', 'U_ICMD', 'U_EN',
+    'U_TEXT', 'U_FH', 'U_FV',
 ]
 
-X_I, X_THP, X_WP, X_YA, X_YB, X_THV, X_WV, X_THO, X_WO, X_VACC, X_Z, X_FV = range(12)
-NX = 12
-NRED = 8
+X_I, X_THP, X_WP, X_YA, X_YB, X_THV, X_WV, X_THO, X_WO, X_VACC, X_Z, X_FV, X_ZV = range(13)
+NX = 13
+NRED = 9
 """Size of the reduced linear system solved at each stage (see :func:`_factor`)."""
 U_ICMD, U_EN, U_TEXT, U_FH, U_FV = range(5)
 NU = 5
@@ -294,14 +297,33 @@ def rhs(x: np.ndarray, u: np.ndarray, k: np.ndarray, f: np.ndarray, jm: np.ndarr
     c_s = k[K_CS]
     t_spring = t_el + z + c_s * rate
     hump, dhump, th_v = stribeck_split(wv, k[K_AF_A], k[K_AF_WST], k[K_AF_WC])
-    tf_i = k[K_AF_TC] * th_v + k[K_AF_F] * wv
-    dtf_i = k[K_AF_TC] * (1.0 - th_v * th_v) / k[K_AF_WC] + k[K_AF_F]
+    sigma_v = k[K_AF_SIGMA]
+    if sigma_v > 0.0:
+        # Presliding: the Coulomb part is a Dahl bristle, dz/dt = sigma (w - |w| z / T_C):
+        # elastic (stiffness sigma) at a reversal, T_C sgn(w) once it slides.  It enters
+        # the Jacobian through its state, so the slope below holds the viscous part only.
+        tc_v = k[K_AF_TC]
+        zv = x[X_ZV]
+        tf_i = zv + k[K_AF_F] * wv
+        dtf_i = k[K_AF_F]
+        f[X_ZV] = sigma_v * (wv - abs(wv) * zv / tc_v)
+        if want_jac:
+            swv = 1.0 if wv > 0.0 else (-1.0 if wv < 0.0 else 0.0)
+            jm[X_ZV, X_WV] = sigma_v * (1.0 - swv * zv / tc_v)
+            jm[X_ZV, X_ZV] = -sigma_v * abs(wv) / tc_v
+            jm[X_WV, X_ZV] = -1.0 / k[K_JV]
+        t_slope = k[K_AF_F] * wv
+    else:
+        tf_i = k[K_AF_TC] * th_v + k[K_AF_F] * wv
+        dtf_i = k[K_AF_TC] * (1.0 - th_v * th_v) / k[K_AF_WC] + k[K_AF_F]
+        f[X_ZV] = 0.0
+        t_slope = tf_i
     tau_m = k[K_AF_TAU]
     if tau_m > 0.0:
         # Frictional memory: the Stribeck hump follows the speed with a lag tau_m, the
         # Coulomb and viscous parts act at once.
         tf_v = tf_i + x[X_FV]
-        slope_v = damping_slope(wv, tf_i, dtf_i)
+        slope_v = damping_slope(wv, t_slope, dtf_i)
         f[X_FV] = (hump - x[X_FV]) / tau_m
         if want_jac:
             jm[X_FV, X_WV] = dhump / tau_m
@@ -309,7 +331,7 @@ def rhs(x: np.ndarray, u: np.ndarray, k: np.ndarray, f: np.ndarray, jm: np.ndarr
             jm[X_WV, X_FV] = -1.0 / k[K_JV]
     else:
         tf_v = tf_i + hump
-        slope_v = damping_slope(wv, tf_v, dtf_i + dhump)
+        slope_v = damping_slope(wv, t_slope + hump, dtf_i + dhump)
         f[X_FV] = 0.0
     t_stop = 0.0
     dstop_th = 0.0
@@ -427,8 +449,8 @@ def _lu_solve(a: np.ndarray, piv: np.ndarray, b: np.ndarray) -> None:
 
 
 # Reduced linear system of the step matrix: the kinematic rows (theta' = w) and the
-# current row are eliminated by substitution, an 8x8 dense LU handles the rest.
-_RED = np.array((X_WP, X_YA, X_YB, X_WV, X_WO, X_VACC, X_Z, X_FV), dtype=np.int64)
+# current row are eliminated by substitution, a 9x9 dense LU handles the rest.
+_RED = np.array((X_WP, X_YA, X_YB, X_WV, X_WO, X_VACC, X_Z, X_FV, X_ZV), dtype=np.int64)
 _KIN_TH = np.array((X_THP, X_THV, X_THO), dtype=np.int64)   # angle rows ...
 _KIN_W = np.array((X_WP, X_WV, X_WO), dtype=np.int64)       # ... and their speeds
 _KIN_RED = np.array((0, 3, 4), dtype=np.int64)              # the speeds' places in _RED

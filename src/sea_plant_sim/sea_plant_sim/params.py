@@ -141,6 +141,9 @@ _TABLE = [
           'vane breakaway velocity (Simscape default)', 0.0, gt=True),
     _spec('actuator.friction.memory_time_s', 1e-2, 's',
           'frictional memory: lag of the Stribeck hump behind the speed (0 = none)', 0.0),
+    _spec('actuator.friction.presliding_deflection_rad', 0.0, 'rad',
+          'presliding: the Coulomb part is a Dahl bristle of stiffness T_C / this '
+          'deflection, elastic before it slides (0 = none: a stateless tanh)', 0.0, 0.05),
     _spec('actuator.cross_leakage_m3_per_s_pa', 0.0, 'm^3/(s Pa)',
           'laminar leakage across the vane seal', 0.0),
     _spec('actuator.end_stop_stiffness_nm_per_rad', 1.0e5, 'N m/rad', 'end-stop stiffness',
@@ -273,7 +276,7 @@ _KERNEL_NAMES = (
     'MODE_FIXED', 'JO', 'MGL', 'BO', 'K_KNEE', 'B_KNEE', 'K_LC', 'L_GRF', 'THETA_O0',
     'ENC_M', 'ENC_S', 'ENC_O', 'LC_SENS', 'LC_LEVER', 'LC_OFF', 'LC_NOISE',
     'PR_SENS', 'PR_OFF', 'PR_NOISE', 'CM_SENS', 'CM_NOISE', 'SUBSTEPS',
-    'K_ORIF', 'P_ORIF', 'BACKLASH', 'DEADBAND', 'PLAY', 'AIR_PSOL',
+    'K_ORIF', 'P_ORIF', 'BACKLASH', 'DEADBAND', 'PLAY', 'AIR_PSOL', 'AF_SIGMA',
 )
 N_KERNEL = len(_KERNEL_NAMES)
 """Length of the kernel parameter vector."""
@@ -289,7 +292,7 @@ N_KERNEL = len(_KERNEL_NAMES)
  K_MODE_FIXED, K_JO, K_MGL, K_BO, K_K_KNEE, K_B_KNEE, K_K_LC, K_L_GRF, K_THETA_O0,
  K_ENC_M, K_ENC_S, K_ENC_O, K_LC_SENS, K_LC_LEVER, K_LC_OFF, K_LC_NOISE,
  K_PR_SENS, K_PR_OFF, K_PR_NOISE, K_CM_SENS, K_CM_NOISE, K_SUBSTEPS,
- K_K_ORIF, K_P_ORIF, K_BACKLASH, K_DEADBAND, K_PLAY, K_AIR_PSOL) = range(N_KERNEL)
+ K_K_ORIF, K_P_ORIF, K_BACKLASH, K_DEADBAND, K_PLAY, K_AIR_PSOL, K_AF_SIGMA) = range(N_KERNEL)
 assert all(globals()['K_' + n] == i for i, n in enumerate(_KERNEL_NAMES))
 
 
@@ -636,6 +639,8 @@ class PlantParams:
         k[K_AF_WST] = wbrk * math.sqrt(2.0)
         k[K_AF_WC] = wbrk / 10.0
         k[K_AF_TAU] = v['actuator.friction.memory_time_s']
+        presliding = v['actuator.friction.presliding_deflection_rad']
+        k[K_AF_SIGMA] = coul / presliding if presliding > 0.0 else 0.0
         k[K_K_CROSS] = v['actuator.cross_leakage_m3_per_s_pa']
         k[K_STOP_K] = v['actuator.end_stop_stiffness_nm_per_rad']
         k[K_STOP_C] = v['actuator.end_stop_damping_nm_s_per_rad']

@@ -1,7 +1,7 @@
 """Physics of the effect forms that are off in every shipped profile (issue 11.2):
 orifice leakage, spring backlash, rotation-sensor dead band and play, hose compliance,
-amplifier gain error.  Analytic laws, the analytic Jacobian against finite differences, and the
-all-off plant unchanged."""
+amplifier gain error, the vane friction's presliding.  Analytic laws, the analytic
+Jacobian against finite differences, and the all-off plant unchanged."""
 
 import math
 
@@ -20,12 +20,13 @@ from sea_plant_sim.dynamics import (
     X_WV,
     X_YA,
     X_YB,
+    X_ZV,
     amplifier_command,
     initial_state,
     rhs,
     spring_torque,
 )
-from sea_plant_sim.params import K_V_LINE, load_profile
+from sea_plant_sim.params import K_AF_TC, K_V_LINE, load_profile
 from sea_plant_sim.plant import Plant
 from sea_plant_sim.sensors import NMEM, NRAW, play, raw_sample
 
@@ -232,7 +233,8 @@ def test_all_off_kernel_is_unchanged_by_the_new_entries() -> None:
                                'sensors.spring_encoder_deadband_rad': 0.0,
                                'sensors.spring_encoder_play_rad': 0.0,
                                'lines.extra_volume_m3': 0.0, 'amplifier.gain_error': 1.0,
-                               'amplifier.transport_delay_s': 0.0})
+                               'amplifier.transport_delay_s': 0.0,
+                               'actuator.friction.presliding_deflection_rad': 0.0})
     assert np.array_equal(base.kernel, off.kernel)
     assert base.kernel[K_V_LINE] == base.line_volume_m3
 
@@ -288,3 +290,73 @@ def test_transport_delay_shifts_the_set_point_by_whole_periods() -> None:
         stepped.step(float(v), True)
         cur.append(stepped.truth_vector()[0])
     assert np.array_equal(np.array(cur), t1[:, 0])
+
+
+PRESLIDING_RAD = 2e-4
+
+
+def _bristle_rate(p, zv_nm: float, wv_rad_s: float) -> tuple[float, float]:
+    """(dz/dt of the vane bristle, vane acceleration) at rest but for the vane speed."""
+    x = _state(p, 5 * BAR, 5 * BAR)
+    x[X_WV] = wv_rad_s
+    x[X_ZV] = zv_nm
+    f = np.zeros(NX)
+    rhs(x, np.zeros(NU), p.kernel, f, np.zeros((NX, NX)), False)
+    return f[X_ZV], f[X_WV]
+
+
+def test_presliding_bristle_follows_the_dahl_law() -> None:
+    """From rest the Coulomb part loads along the angle as T_C (1 - exp(-theta/theta_p));
+    after a reversal from full sliding it crosses zero at theta_p ln 2 (Dahl's loop)."""
+    from scipy.integrate import solve_ivp
+
+    p = load_profile('as_built', {'actuator.friction.presliding_deflection_rad': PRESLIDING_RAD})
+    t_c = p.kernel[K_AF_TC]
+    w = 0.003  # slow: the angle, not the time, sets the bristle
+
+    def along(sign: float, z0: float, theta_end: float) -> np.ndarray:
+        def dz(_theta, z):
+            return [_bristle_rate(p, z[0], sign * w)[0] / w]
+        return solve_ivp(dz, (0.0, theta_end), [z0], rtol=1e-10, atol=1e-12,
+                         dense_output=True).sol
+
+    load = along(1.0, 0.0, 5 * PRESLIDING_RAD)
+    for n in (0.5, 1.0, 3.0):
+        assert load(n * PRESLIDING_RAD)[0] == pytest.approx(t_c * (1 - math.exp(-n)), rel=1e-6)
+    back = along(-1.0, t_c, 2 * PRESLIDING_RAD)
+    assert back(PRESLIDING_RAD * math.log(2.0))[0] == pytest.approx(0.0, abs=1e-6 * t_c)
+    # the initial stiffness is T_C / theta_p
+    assert _bristle_rate(p, 0.0, w)[0] / w == pytest.approx(t_c / PRESLIDING_RAD, rel=1e-12)
+
+
+def test_presliding_sliding_friction_equals_the_stateless_law() -> None:
+    """Once sliding (z = T_C sgn w, the bristle's steady state) the vane feels the same
+    friction as without presliding, where tanh(w / w_Coul) has reached 1."""
+    off = load_profile('as_built')
+    on = off.with_overrides({'actuator.friction.presliding_deflection_rad': PRESLIDING_RAD})
+    t_c = on.kernel[K_AF_TC]
+    for w in (-0.8, 0.4):
+        dz, acc_on = _bristle_rate(on, math.copysign(t_c, w), w)
+        _, acc_off = _bristle_rate(off, 0.0, w)
+        assert dz == pytest.approx(0.0, abs=1e-9)
+        assert acc_on == pytest.approx(acc_off, rel=1e-9)
+
+
+def test_presliding_run_converges_with_the_substeps() -> None:
+    """An open-loop 2 Hz run against the load cell: the bristle changes the load-cell torque
+    by more than 2 % of its swing, and four substeps per period agree with sixteen to
+    0.2 % of it (the stiff bristle is resolved, not merely kept stable)."""
+    t = np.arange(2000) * 1e-3
+    sp = 0.4 * np.sin(2 * math.pi * 2.0 * t)
+    runs = {}
+    for presliding in (0.0, PRESLIDING_RAD):
+        for sub in (4, 16):
+            plant = Plant(load_profile('as_built', {
+                'actuator.friction.presliding_deflection_rad': presliding,
+                'integrator.substeps': sub}))
+            runs[presliding, sub] = plant.run(sp)[1][:, 10]
+    fine = runs[PRESLIDING_RAD, 16]
+    swing = np.ptp(fine)
+    assert swing > 1.0
+    assert np.max(np.abs(fine - runs[0.0, 16])) > 0.02 * swing
+    assert np.max(np.abs(runs[PRESLIDING_RAD, 4] - fine)) < 0.002 * swing

@@ -176,18 +176,21 @@ def test_stribeck_law():
         assert slope == pytest.approx(num, rel=1e-5, abs=1e-6)
 
 
-def test_jacobian_matches_finite_differences():
+@pytest.mark.parametrize('presliding_rad', [0.0, 2e-4])
+def test_jacobian_matches_finite_differences(presliding_rad):
     p = load_profile('thesis_bench', {'spring.hysteresis_torque_nm': 0.5,
                                       'spring.hysteresis_stiffness_nm_per_rad': 300.0,
                                       'spring.softening_per_rad': 0.3,
-                                      'output.mode': 'pendulum'})
+                                      'output.mode': 'pendulum',
+                                      'actuator.friction.presliding_deflection_rad':
+                                          presliding_rad})
     k = p.kernel
     rng = np.random.default_rng(3)
     x0 = np.zeros(dyn.NX)
     dyn.initial_state(k, x0)
     for _ in range(5):
         x = x0 + rng.normal(size=dyn.NX) * np.array(
-            [2, 1, 3, 0.3, 0.3, 0.3, 1.0, 0.2, 0.5, 1e-5, 0.2, 1.0])
+            [2, 1, 3, 0.3, 0.3, 0.3, 1.0, 0.2, 0.5, 1e-5, 0.2, 1.0, 5.0])
         u = np.array([rng.normal() * 5, 1.0, rng.normal(), 10.0, 100.0])
         f = np.zeros(dyn.NX)
         jm = np.zeros((dyn.NX, dyn.NX))
