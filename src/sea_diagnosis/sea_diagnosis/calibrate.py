@@ -8,16 +8,20 @@ calibrated profile once; later runs are diagnosed against it, so the diagnosis n
 what changed since the calibration (``docs/diagnosis.md``).
 
 :func:`calibrate` fits the parameters of :func:`default_parameters` (friction level and
-Stribeck velocity per side, pump mechanical efficiency, laminar and turbulent leakage,
-air fraction and polytropic index, extra line volume (hose compliance), spring
-stiffness, amplifier gain error and current-loop bandwidth) *jointly* on every given
+Stribeck velocity per side, the vane friction's presliding, pump mechanical efficiency,
+laminar and turbulent leakage, air fraction and polytropic index, extra line volume (hose
+compliance), spring stiffness, amplifier gain error and current-loop bandwidth)
+*jointly* on every given
 run, after a scan of the set-point delay in whole control periods:
 
 * objective: the mean over runs of the weighted, normalised, band-limited squared
   residual of :mod:`.compare` (the diagnosis's own objective), as a residual vector;
 * search: bounded trust-region least squares (``scipy.optimize.least_squares``,
   ``trf``) in each parameter's unit coordinate (linear or logarithmic), with a
-  forward-difference Jacobian computed in parallel over runs and columns;
+  forward-difference Jacobian computed in parallel over runs and columns; a parameter
+  that refines another's law (``CalParam.refines``: the vane presliding) is released
+  only from the optimum of the others, so the finer law never ends in a worse local
+  minimum than the simpler one (it did, from the common start, on one healthy bench);
 * uncertainty: with ``-2 ln L = sum_b n_b ln J_b`` (``n_b`` effective samples of run
   ``b``'s fitted residual, :func:`.compare.effective_samples`), the Gauss-Newton
   covariance ``C_u = (sum_b n_b / J_b  A_b^T A_b)^-1`` (``A_b`` the Jacobian of run
@@ -95,18 +99,23 @@ class CalParam:
     ``mode='scale'``: the value is a factor on the base model's values of ``keys``;
     ``mode='value'``: the value is set on every key (``keys`` may hold the pseudo key
     :data:`ETA_M`, which sets ``pump.total_efficiency`` = eta_m x eta_v).
+    ``refines``: released only after the others have converged (a law that refines
+    another's shape, fitted from the simpler model's optimum: the refined fit then never
+    ends worse on the runs than the simpler one).
     """
 
     pdef: ParamDef
     keys: tuple[str, ...]
     mode: str = 'value'
+    refines: bool = False
 
     @property
     def name(self) -> str:
         return self.pdef.name
 
     def to_dict(self) -> dict:
-        return {**self.pdef.to_dict(), 'keys': list(self.keys), 'mode': self.mode}
+        return {**self.pdef.to_dict(), 'keys': list(self.keys), 'mode': self.mode,
+                'refines': self.refines}
 
 
 def default_parameters(base: PlantParams) -> tuple[CalParam, ...]:
@@ -119,8 +128,13 @@ def default_parameters(base: PlantParams) -> tuple[CalParam, ...]:
         CalParam(p('actuator_friction', 'x', 0.1, 30.0, 'log', 1.0,
                    'factor on the vane breakaway, Coulomb and viscous friction'), _AF, 'scale'),
         CalParam(p('actuator_stribeck_velocity', 'x', 0.1, 10.0, 'log', 1.0,
-                   'factor on the vane Stribeck (breakaway) velocity: presliding width'),
+                   'factor on the vane Stribeck (breakaway) velocity: the width of the '
+                   'breakaway hump'),
                  ('actuator.friction.breakaway_velocity_rad_s',), 'scale'),
+        CalParam(p('actuator_presliding_deflection_rad', 'rad', 0.0, 1.0e-3, 'linear', 0.0,
+                   'vane presliding: deflection over which the Coulomb part builds up '
+                   '(a Dahl bristle of stiffness T_C / this; 0 = none)'),
+                 ('actuator.friction.presliding_deflection_rad',), refines=True),
         CalParam(p('pump_friction', 'x', 0.1, 30.0, 'log', 1.0,
                    'factor on the pump breakaway, Coulomb and viscous friction'), _PF, 'scale'),
         CalParam(p('pump_mechanical_efficiency', '-', 0.30, 1.0, 'linear', eta_m,
@@ -454,18 +468,17 @@ def calibrate(runs: Sequence[BenchRun], model: str | Path | PlantParams = 'as_bu
         def fun(u: np.ndarray) -> np.ndarray:
             return residuals([np.clip(u, 0.0, 1.0)])[0]
 
-        def jac(u: np.ndarray) -> np.ndarray:
+        def jac(u: np.ndarray, cols: Sequence[int] | None = None) -> np.ndarray:
             u = np.clip(u, 0.0, 1.0)
-            steps = [FD_STEP_U if u[j] + FD_STEP_U <= 1.0 else -FD_STEP_U
-                     for j in range(u.size)]
+            cols = range(u.size) if cols is None else cols
+            steps = [FD_STEP_U if u[j] + FD_STEP_U <= 1.0 else -FD_STEP_U for j in cols]
             pts = [u]
-            for j, h in enumerate(steps):
+            for j, h in zip(cols, steps):
                 p = u.copy()
                 p[j] += h
                 pts.append(p)
             res = residuals(pts)
-            cols = [(res[j + 1] - res[0]) / steps[j] for j in range(u.size)]
-            return np.stack(cols, axis=1)
+            return np.stack([(res[n + 1] - res[0]) / h for n, h in enumerate(steps)], axis=1)
 
         it = [0]
 
@@ -476,10 +489,24 @@ def calibrate(runs: Sequence[BenchRun], model: str | Path | PlantParams = 'as_bu
                 f'({n_eval[0]} model evaluations)')
             return r
 
-        sol = optimize.least_squares(fun_logged, u0, jac=jac, bounds=(0.0, 1.0), method='trf',
-                                     x_scale=1.0, max_nfev=max_nfev, xtol=1e-3, ftol=1e-3,
-                                     diff_step=None)
-        u_best = np.clip(sol.x, 0.0, 1.0)
+        def solve(u_start: np.ndarray, free: np.ndarray) -> np.ndarray:
+            def full(v: np.ndarray) -> np.ndarray:
+                u = u_start.copy()
+                u[free] = v
+                return u
+
+            sol = optimize.least_squares(
+                lambda v: fun_logged(full(v)), u_start[free],
+                jac=lambda v: jac(full(v), free), bounds=(0.0, 1.0), method='trf',
+                x_scale=1.0, max_nfev=max_nfev, xtol=1e-3, ftol=1e-3)
+            return np.clip(full(sol.x), 0.0, 1.0)
+
+        refines = np.array([cp.refines for cp in params], dtype=bool)
+        u_best = u0
+        if refines.any() and not refines.all():
+            u_best = solve(u_best, np.flatnonzero(~refines))
+            say(f'released: {", ".join(cp.name for cp in params if cp.refines)}')
+        u_best = solve(u_best, np.arange(u0.size))
         a_full = jac(u_best)
     finally:
         pool.close()

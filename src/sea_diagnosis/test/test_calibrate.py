@@ -158,3 +158,25 @@ def test_a_repeat_at_both_floors_names_nothing_where_the_held_out_floor_alone_wo
     assert dg.verdict == NO_CHANGE and not dg.selected and not dg.steps
     named = diagnose(today, model, options=opts, floor=floor, keep_signals=False)
     assert named.selected and named.verdict != NO_CHANGE
+
+
+def test_presliding_released_after_the_others_recovers_the_bristle():
+    """A bench whose vane seal presslides over 0.3 mrad (and whose amplifier gain is off):
+    the gain is fitted first, the presliding deflection is then released from that optimum
+    and both are recovered."""
+    base = load_profile('as_built')
+    by_name = {cp.name: cp for cp in default_parameters(base)}
+    presliding = by_name['actuator_presliding_deflection_rad']
+    assert presliding.refines and not by_name['amplifier_gain_error'].refines
+    plans = {'open_loop': build_plan('open_loop_sines', {
+        'n_sines': 2, 'sine_duration_s': 1.5, 'rest_s': 0.3, 'settle_s': 0.3,
+        'amplitude_law_nm_hz': 2.0})}
+    bench = {'amplifier.gain_error': 0.9, 'actuator.friction.presliding_deflection_rad': 3e-4}
+    runs = generate_runs(Case('healthy', 'control', (), bench, 0, 4), nominal='as_built',
+                         plans=plans)
+    cal = calibrate(runs, 'as_built', parameters=[by_name['amplifier_gain_error'], presliding],
+                    jobs=1, fit_delay=False)
+    assert cal.estimate('amplifier_gain_error').value == pytest.approx(0.9, rel=0.02)
+    fit = cal.estimate('actuator_presliding_deflection_rad')
+    assert fit.value == pytest.approx(3e-4, rel=0.2)
+    assert not fit.at_bound and not fit.absent
