@@ -11,8 +11,7 @@ what changed since the calibration (``docs/diagnosis.md``).
 Stribeck velocity per side, the vane friction's presliding, pump mechanical efficiency,
 laminar and turbulent leakage, air fraction and polytropic index, extra line volume (hose
 compliance), spring stiffness, amplifier gain error and current-loop bandwidth)
-*jointly* on every given
-run, after a scan of the set-point delay in whole control periods:
+*jointly* on every given run, after a scan of the set-point delay in whole control periods:
 
 * objective: the mean over runs of the weighted, normalised, band-limited squared
   residual of :mod:`.compare` (the diagnosis's own objective), as a residual vector;
