@@ -326,7 +326,11 @@ def rhs(x: np.ndarray, u: np.ndarray, k: np.ndarray, f: np.ndarray, jm: np.ndarr
         slope_v = damping_slope(wv, t_slope, dtf_i)
         f[X_FV] = (hump - x[X_FV]) / tau_m
         if want_jac:
-            jm[X_FV, X_WV] = dhump / tau_m
+            # With the bristle the vane's diagonal holds the viscous slope only, so the
+            # hump's negative tangent would give W a positive eigenvalue (met at
+            # 1/(gamma h)): its secant is used instead, as for the diagonal.
+            d_fv = damping_slope(wv, hump, dhump) if sigma_v > 0.0 else dhump
+            jm[X_FV, X_WV] = d_fv / tau_m
             jm[X_FV, X_FV] = -1.0 / tau_m
             jm[X_WV, X_FV] = -1.0 / k[K_JV]
     else:
@@ -533,6 +537,13 @@ def ros2_step(x: np.ndarray, u: np.ndarray, k: np.ndarray, h: float, work: np.nd
         x[X_YA] = floor
     if x[X_YB] < floor:
         x[X_YB] = floor
+    # The exact bristle keeps |z_v| <= T_C; a step across a reversal of a very stiff
+    # bristle can overshoot it, and beyond T_C the law would drive it further out.
+    t_c = k[K_AF_TC]
+    if x[X_ZV] > t_c:
+        x[X_ZV] = t_c
+    elif x[X_ZV] < -t_c:
+        x[X_ZV] = -t_c
 
 
 @nb.njit(cache=True, error_model='numpy')

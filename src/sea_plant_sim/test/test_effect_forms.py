@@ -360,3 +360,22 @@ def test_presliding_run_converges_with_the_substeps() -> None:
     assert swing > 1.0
     assert np.max(np.abs(fine - runs[0.0, 16])) > 0.02 * swing
     assert np.max(np.abs(runs[PRESLIDING_RAD, 4] - fine)) < 0.002 * swing
+
+
+def test_presliding_with_a_narrow_hump_and_frictional_memory_converges() -> None:
+    """A breakaway hump 30 x narrower than as_built's on the bristle, with the frictional
+    memory on: the lagged hump's negative tangent once gave the step matrix a positive
+    eigenvalue (4 and 16 substeps then differed by 8 % of the swing); with its secant
+    in the Jacobian they agree to 0.5 %."""
+    t = np.arange(6000) * 1e-3
+    sp = 0.3 * np.sin(2 * math.pi * 1.0 * t) + 0.1 * np.sin(2 * math.pi * 7.0 * t)
+    runs = []
+    for sub in (4, 16):
+        plant = Plant(load_profile('as_built', {
+            'actuator.friction.presliding_deflection_rad': 1e-4,
+            'actuator.friction.breakaway_velocity_rad_s': 0.003, 'integrator.substeps': sub}))
+        runs.append(plant.run(sp)[1][:, 10])
+    assert all(np.isfinite(r).all() for r in runs)
+    swing = np.ptp(runs[1])
+    assert swing > 2.0
+    assert np.max(np.abs(runs[0] - runs[1])) < 0.005 * swing

@@ -208,6 +208,8 @@ def test_jacobian_matches_finite_differences(presliding_rad):
         # the friction slopes on the diagonal use max(tangent, secant) by design
         mask = np.ones_like(jm, dtype=bool)
         mask[dyn.X_WP, dyn.X_WP] = mask[dyn.X_WV, dyn.X_WV] = False
+        if presliding_rad > 0.0:
+            mask[dyn.X_FV, dyn.X_WV] = False  # the lagged hump's slope, likewise
         scale = np.abs(exact) + 1e-6 * np.abs(exact).max(axis=1, keepdims=True) + 1e-9
         assert np.all((np.abs(jm - exact) / scale)[mask] < 1e-3)
 
