@@ -182,6 +182,7 @@ def test_diagnose_refuses_bad_input(make, args, words, tmp_path):
     (['--bench', 'other', '--quick', '--cases', 'no_such_case'], ['no_such_case']),
     (['--bench', 'other', '--healthy-bench', 'z'], ['--healthy-bench', 'z']),
     (['--healthy-bench', 'b'], ['--healthy-bench', '--bench other']),
+    (['--healthy-bench', 'a'], ['--healthy-bench', '--bench other']),
 ])
 def test_diagnose_validation_refuses_bad_input(args, words, tmp_path):
     proc = _run('sea_diagnosis', 'diagnose_validation',

@@ -51,7 +51,7 @@ import numpy as np
 from sea_msgs_py import contract
 from sea_plant_sim.params import PlantParams
 
-__all__ = ['HEALTHY_VARIANTS', 'BenchSpec', 'OtherBench', 'healthy_spec',
+__all__ = ['HEALTHY_DEFAULT', 'HEALTHY_VARIANTS', 'BenchSpec', 'OtherBench', 'healthy_spec',
            'static_spring_torque_nm', 'steady_leakage_m3_per_s']
 
 P_ATM_PA = 101325.0
@@ -348,9 +348,11 @@ damping), ``b`` softer and wider, ``c`` the other way, so a diagnosis that was t
 ``a`` meets healthy benches it has not seen.  A variant changes no field a validation
 case sets (the cases' levels, air fraction, Dahl band, dead band, backlash, gain,
 current loop, pressure friction keep their meaning on it)."""
+HEALTHY_DEFAULT = 'a'
+"""The healthy bench used where none is named: the emulator's own."""
 
 
-def healthy_spec(sizes: PlantParams | None = None, variant: str = 'a',
+def healthy_spec(sizes: PlantParams | None = None, variant: str = HEALTHY_DEFAULT,
                  **changes: Any) -> BenchSpec:
     """The healthy emulated bench, sized from ``sizes`` (default: the ``as_built``
     profile's components and sensors) with this bench's own effect laws, their

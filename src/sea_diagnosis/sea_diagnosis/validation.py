@@ -65,6 +65,7 @@ from .engine import (
     floor_verdict,
 )
 from .floor import Floor, floor_of_profile, measure_floor
+from .other_bench import HEALTHY_DEFAULT, OtherBench, healthy_spec, steady_leakage_m3_per_s
 from .runner import simulate
 
 __all__ = ['EXPERIMENT_SET', 'Calibration', 'Case', 'TrueEffect', 'calibrate_on_healthy',
@@ -746,7 +747,7 @@ def bench_change(runs: Sequence[BenchRun], healthy: Sequence[BenchRun],
 _HEALTHY_SETS: dict[tuple[str, ...], tuple[list[BenchRun], list[BenchRun]]] = {}
 
 
-def healthy_and_repeat(plans: Mapping[str, ExperimentPlan], variant: str = 'a'
+def healthy_and_repeat(plans: Mapping[str, ExperimentPlan], variant: str = HEALTHY_DEFAULT
                        ) -> tuple[list[BenchRun], list[BenchRun]]:
     """The other bench's healthy runs (:data:`HEALTHY_SEED`) and a healthy repeat
     (:data:`REPEAT_SEED`) of the healthy ``variant``, generated once per process
@@ -759,10 +760,9 @@ def healthy_and_repeat(plans: Mapping[str, ExperimentPlan], variant: str = 'a'
     return _HEALTHY_SETS[key]
 
 
-def _eta_v(changes: Mapping[str, Any], variant: str = 'a') -> float:
+def _eta_v(changes: Mapping[str, Any], variant: str = HEALTHY_DEFAULT) -> float:
     """Volumetric efficiency of the emulated pump at the nominal point (laminar + sqrt
     leakage with ``changes``): the comparable value of the candidate ``pump_leakage``."""
-    from .other_bench import healthy_spec, steady_leakage_m3_per_s
 
     spec = healthy_spec(variant=variant, **dict(changes))
     q = steady_leakage_m3_per_s(spec, NOMINAL_DP_PA)
@@ -770,7 +770,6 @@ def _eta_v(changes: Mapping[str, Any], variant: str = 'a') -> float:
 
 
 def _scaled(prefix: str, factor: float) -> dict[str, float]:
-    from .other_bench import healthy_spec
 
     h = healthy_spec()
     keys = [f'{prefix}_coulomb_nm', f'{prefix}_static_nm', f'{prefix}_viscous_nm_s_per_rad']
@@ -778,7 +777,6 @@ def _scaled(prefix: str, factor: float) -> dict[str, float]:
 
 
 def _leak(factor: float) -> dict[str, float]:
-    from .other_bench import healthy_spec
 
     h = healthy_spec()
     return {'leak_laminar_m3_per_s_pa': h.leak_laminar_m3_per_s_pa * factor,
@@ -793,7 +791,7 @@ def _leak_effect(factor: float, variant: str) -> TrueEffect:
     return TrueEffect('pump_leakage', _eta_v(_leak(factor), variant), False, alternatives)
 
 
-def other_cases(variant: str = 'a') -> list[Case]:
+def other_cases(variant: str = HEALTHY_DEFAULT) -> list[Case]:
     """Cases on the independent bench (:mod:`sea_diagnosis.other_bench`).
 
     Every effect has a law unlike the candidate's; the healthy bench itself differs from
@@ -898,13 +896,12 @@ def other_cases(variant: str = 'a') -> list[Case]:
 def generate_other_runs(case: Case, *, nominal: str = NOMINAL,
                         bag_dir: str | Path | None = None,
                         plans: Mapping[str, ExperimentPlan] | None = None,
-                        variant: str = 'a') -> list[BenchRun]:
+                        variant: str = HEALTHY_DEFAULT) -> list[BenchRun]:
     """Play the experiment set on the independent bench (healthy ``variant``,
     :data:`~sea_diagnosis.other_bench.HEALTHY_VARIANTS`) with the case's changes, behind
     the lab's driver and controller (nominal beliefs), written as bags and read back."""
     from sea_experiments.recording import write_record_bag
 
-    from .other_bench import OtherBench, healthy_spec
 
     nom = load_profile(nominal)
     runs = []
@@ -964,7 +961,7 @@ class Calibration:
     terms: tuple[str, ...] = ()
     floor: Floor | None = None
     training_floor: Floor | None = None
-    variant: str = 'a'
+    variant: str = HEALTHY_DEFAULT
 
     def to_dict(self) -> dict[str, Any]:
         model = self.model if isinstance(self.model, str) else (
@@ -1021,7 +1018,7 @@ def calibrate_on_healthy(*, nominal: str = NOMINAL, bag_dir: str | Path | None =
                          out_dir: str | Path | None = None, method: str = 'auto',
                          jobs: int = 2, plans: Mapping[str, ExperimentPlan] | None = None,
                          progress: Callable[[str], None] | None = None,
-                         variant: str = 'a') -> Calibration:
+                         variant: str = HEALTHY_DEFAULT) -> Calibration:
     """Calibrate the model on the other bench's healthy runs (:data:`HEALTHY_SEED`) of the
     healthy ``variant``.
 
@@ -1127,7 +1124,7 @@ def run_other_case(case: Case, calibration: Calibration, *,
 
 def healthy_floor(model: str | Path | PlantParams, *,
                   plans: Mapping[str, ExperimentPlan] | None = None,
-                  variant: str = 'a') -> Floor:
+                  variant: str = HEALTHY_DEFAULT) -> Floor:
     """The floor of ``model`` on the other bench's healthy held-out runs: the one stored
     in the profile when it has one, else measured on the healthy runs of ``variant`` (seed
     :data:`HEALTHY_SEED`, regenerated: deterministic) the way ``calibrate`` does."""

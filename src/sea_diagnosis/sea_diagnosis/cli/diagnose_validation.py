@@ -31,7 +31,7 @@ from typing import Any
 
 from sea_diagnosis.engine import DiagnosisOptions, default_progress
 from sea_diagnosis.floor import TRAINING_FLOOR_KEY, Floor, floor_of_profile
-from sea_diagnosis.other_bench import HEALTHY_VARIANTS
+from sea_diagnosis.other_bench import HEALTHY_DEFAULT, HEALTHY_VARIANTS
 from sea_diagnosis.validation import (
     CALIBRATION_METHODS,
     QUICK_EXACT,
@@ -85,9 +85,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--calibration', choices=CALIBRATION_METHODS, default='auto',
                         help='how the other bench is calibrated (default auto: calibrate when '
                              'installed, else the healthy runs diagnosed and folded in)')
-    parser.add_argument('--healthy-bench', choices=tuple(HEALTHY_VARIANTS), default='a',
-                        help='other bench: its healthy state (default a; b, c: other labs\', '
-                             'other friction, leakage, air and spring constants)')
+    parser.add_argument('--healthy-bench', choices=tuple(HEALTHY_VARIANTS), default=None,
+                        help=f'other bench: its healthy state (default {HEALTHY_DEFAULT}; '
+                             'b, c: other labs\', other friction, leakage, air and spring '
+                             'constants)')
     parser.add_argument('--calibrated', default=None, metavar='YAML',
                         help='other bench: diagnose against this calibrated profile (e.g. '
                              'OUT/calibration/calibrated.yaml of an earlier run) instead of '
@@ -103,9 +104,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.rescore:
         return _rescore(Path(args.rescore), args.calibrated)
-    if args.healthy_bench != 'a' and args.bench != 'other':
+    if args.healthy_bench is not None and args.bench != 'other':
         return fail('--healthy-bench: the exact-form benches have no other healthy state '
                     '(give --bench other)')
+    args.healthy_bench = args.healthy_bench or HEALTHY_DEFAULT
     out = Path(args.out)
     cases = (other_cases(args.healthy_bench) if args.bench == 'other'
              else draw_cases(args.seed))
