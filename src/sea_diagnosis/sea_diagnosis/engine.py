@@ -532,13 +532,14 @@ class _Context:
             return hit
         run = self.runs[i]
         sim = simulate(run.setup, model_for(run, model.params), delay_periods=model.delay_periods)
+        signals = finite_signals(sim.signals)
         if not model.terms:
-            self._nominal_sims[key] = sim.signals
+            self._nominal_sims[key] = signals
         else:  # base models and best points are asked for again by the next fits
-            self._recent[key] = sim.signals
+            self._recent[key] = signals
             while len(self._recent) > 32:
                 self._recent.popitem(last=False)
-        return sim.signals
+        return signals
 
     def compare(self, i: int, model: Model) -> RunComparison:
         return self.refs[i].compare(self.simulate(i, model), OBJECTIVE_WEIGHTS)
@@ -562,6 +563,19 @@ class _Context:
 
     def labels(self, indices: Sequence[int]) -> list[str]:
         return [self.runs[i].label for i in indices]
+
+
+def finite_signals(signals: Mapping[str, np.ndarray]) -> Mapping[str, np.ndarray]:
+    """``signals``, or, when a model diverged, the same with its non-finite samples at 0.
+
+    A model that diverges predicts nothing from there on: it then scores as badly as one
+    that predicts silence (a residual as large as the bench's signal), and a fit steps
+    away from it, instead of the whole diagnosis stopping on a NaN.
+    """
+    if all(np.all(np.isfinite(v)) for v in signals.values()):
+        return signals
+    return {k: np.nan_to_num(np.asarray(v, dtype=float), nan=0.0, posinf=0.0, neginf=0.0)
+            for k, v in signals.items()}
 
 
 def _model_lc(sig: Mapping[str, np.ndarray], n: int) -> np.ndarray:

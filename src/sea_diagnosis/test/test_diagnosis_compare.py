@@ -16,6 +16,7 @@ from sea_diagnosis.candidates import (
 )
 from sea_diagnosis.compare import BenchReference, band_limit, effective_samples
 from sea_diagnosis.data import BenchRun, setup_from_plan
+from sea_diagnosis.engine import finite_signals
 from sea_diagnosis.fitting import fit_parameters
 from sea_diagnosis.lines import compare_lines, run_lines
 from sea_experiments import bench
@@ -64,6 +65,32 @@ def test_noise_floor_and_excess_of_a_perfect_model() -> None:
     assert gap.nrmse == pytest.approx(gap.noise_nrmse, rel=0.3)
     off = ref.compare({'load_cell_torque_nm': 0.95 * truth}, {'load_cell_torque_nm': 1.0})
     assert off.gaps['load_cell_torque_nm'].excess_nrmse == pytest.approx(0.05 / 0.95, rel=0.1)
+
+
+def test_a_diverged_model_scores_as_silence_from_where_it_diverged() -> None:
+    """A model whose simulation turned NaN halfway: its signals read 0 from there, so the
+    comparison is finite (with n_eff) and its gap is that of silence over the second half
+    (the first half fitted exactly); finite signals pass through unchanged."""
+    def clean(setup):
+        return 20.0 * setup.motor_open_nm
+
+    run = _sine_run({'load_cell_torque_nm': clean})
+    truth = run.signals['load_cell_torque_nm']
+    assert finite_signals({'load_cell_torque_nm': truth})['load_cell_torque_nm'] is truth
+    half = truth.size // 2
+    diverged = truth.copy()
+    diverged[half:] = np.nan
+    fixed = finite_signals({'load_cell_torque_nm': diverged})['load_cell_torque_nm']
+    assert np.array_equal(fixed[:half], truth[:half]) and not np.any(fixed[half:])
+    ref = BenchReference(run, 20.0, ['load_cell_torque_nm'])
+    gap = ref.compare({'load_cell_torque_nm': fixed}, {'load_cell_torque_nm': 1.0},
+                      with_n_eff=True).gaps['load_cell_torque_nm']
+    silent = truth.copy()
+    silent[half:] = 0.0
+    expected = ref.compare({'load_cell_torque_nm': silent}, {'load_cell_torque_nm': 1.0}
+                           ).gaps['load_cell_torque_nm']
+    assert math.isfinite(gap.n_eff) and gap.nrmse == pytest.approx(expected.nrmse, rel=1e-12)
+    assert gap.nrmse > 0.3  # far beyond any calibrated floor (0.05-0.1)
 
 
 def test_effective_samples_of_a_sine_and_of_white_noise() -> None:
