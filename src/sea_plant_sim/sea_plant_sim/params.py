@@ -57,6 +57,9 @@ def _spec(name: str, default: Any, unit: str, doc: str, lower: float | None = No
                      choices=choices, unit=unit, read_only=True)
 
 
+PRESLIDING_MIN_RAD = 1e-6
+"""Smallest vane presliding deflection modelled as a bristle; below it: none."""
+
 _TABLE = [
     # ---------------------------------------------------------------- motor
     _spec('motor.speed_constant_v_per_rpm', ds.MOTOR_SPEED_CONSTANT_V_PER_RPM, 'V/rpm',
@@ -143,7 +146,8 @@ _TABLE = [
           'frictional memory: lag of the Stribeck hump behind the speed (0 = none)', 0.0),
     _spec('actuator.friction.presliding_deflection_rad', 0.0, 'rad',
           'presliding: the Coulomb part is a Dahl bristle of stiffness T_C / this '
-          'deflection, elastic before it slides (0 = none: a stateless tanh)', 0.0, 0.05),
+          'deflection, elastic before it slides (below 1e-6 rad: none, a stateless tanh)',
+          0.0, 0.05),
     _spec('actuator.cross_leakage_m3_per_s_pa', 0.0, 'm^3/(s Pa)',
           'laminar leakage across the vane seal', 0.0),
     _spec('actuator.end_stop_stiffness_nm_per_rad', 1.0e5, 'N m/rad', 'end-stop stiffness',
@@ -639,8 +643,10 @@ class PlantParams:
         k[K_AF_WST] = wbrk * math.sqrt(2.0)
         k[K_AF_WC] = wbrk / 10.0
         k[K_AF_TAU] = v['actuator.friction.memory_time_s']
+        # A bristle stiffer than T_C per micro-radian is Coulomb friction for any step the
+        # plant takes (and the stateless law's regularisation then serves it better).
         presliding = v['actuator.friction.presliding_deflection_rad']
-        k[K_AF_SIGMA] = coul / presliding if presliding > 0.0 else 0.0
+        k[K_AF_SIGMA] = coul / presliding if presliding >= PRESLIDING_MIN_RAD else 0.0
         k[K_K_CROSS] = v['actuator.cross_leakage_m3_per_s_pa']
         k[K_STOP_K] = v['actuator.end_stop_stiffness_nm_per_rad']
         k[K_STOP_C] = v['actuator.end_stop_damping_nm_s_per_rad']
