@@ -19,8 +19,8 @@ compliance), spring stiffness, amplifier gain error and current-loop bandwidth)
   ``trf``) in each parameter's unit coordinate (linear or logarithmic), with a
   forward-difference Jacobian computed in parallel over runs and columns; a parameter
   that refines another's law (``CalParam.refines``: the vane presliding) is released
-  only from the optimum of the others, so the finer law never ends in a worse local
-  minimum than the simpler one (it did, from the common start, on one healthy bench);
+  only from the optimum of the others, so the finer law never ends worse on the fitted
+  runs than the simpler one;
 * uncertainty: with ``-2 ln L = sum_b n_b ln J_b`` (``n_b`` effective samples of run
   ``b``'s fitted residual, :func:`.compare.effective_samples`), the Gauss-Newton
   covariance ``C_u = (sum_b n_b / J_b  A_b^T A_b)^-1`` (``A_b`` the Jacobian of run

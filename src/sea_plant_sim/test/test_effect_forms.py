@@ -379,3 +379,16 @@ def test_presliding_with_a_narrow_hump_and_frictional_memory_converges() -> None
     swing = np.ptp(runs[1])
     assert swing > 2.0
     assert np.max(np.abs(runs[0] - runs[1])) < 0.005 * swing
+
+
+def test_presliding_below_a_micro_radian_is_none() -> None:
+    """A bristle stiffer than T_C per µrad is no presliding: the kernel is the off one bit
+    for bit (an optimiser's start just inside the bound 0 must not put a 1e-13 rad bristle,
+    1e13 N m/rad, in the model); at the threshold it is a bristle of T_C / 1 µrad."""
+    from sea_plant_sim.params import K_AF_SIGMA, PRESLIDING_MIN_RAD
+
+    off = load_profile('as_built')
+    tiny = off.with_overrides({'actuator.friction.presliding_deflection_rad': 1e-13})
+    assert np.array_equal(off.kernel, tiny.kernel)
+    at = off.with_overrides({'actuator.friction.presliding_deflection_rad': PRESLIDING_MIN_RAD})
+    assert at.kernel[K_AF_SIGMA] == pytest.approx(at.kernel[K_AF_TC] / 1e-6, rel=1e-12)
