@@ -7,7 +7,7 @@ force, multisine; 50 s of data), written as bags and read back.
 
 Timed:
 
-1. ``calibrate`` on the four healthy bags against ``as_built`` (12 parameters jointly,
+1. ``calibrate`` on the four healthy bags against ``as_built`` (13 parameters jointly,
    delay scan, two workers): budget 300 s;
 2. ``diagnose`` of two bags of "today" (the healthy bench plus 3 % air instead of 1 %:
    the open-loop run for training, the small-force run held out) against the calibrated
@@ -15,10 +15,13 @@ Timed:
 
 The last line is the headline: budgets / measured for both.
 
-Measured twice (2 cores, load average 6-9 from other jobs on the machine): calibration
-118 s and 84 s (worst excess NRMSE 0.393 -> 0.003), diagnosis 44 s and 23 s with the
-candidate screening (explained by entrained_air; 161 s before the screening, at load
-average ~20).
+Measured 2026-12-25 (2 cores, load average 1.5, nothing else running; 13 parameters with
+the vane presliding, released after the others): calibration 30 s, diagnosis 8 s
+(budget/measured 10.1 and 7.9). The diagnosis names entrained_air (held-out gap 0.148 ->
+0.002) but reads *partially explained*: on this model-form bench the floor is 0.001 with a
+tolerance that rounds to 0 (it scales with the floor), so a left-over 0.002 counts as above
+it.  Earlier (12 parameters, load average 6-9 from other jobs): calibration 118 s and
+84 s, diagnosis 44 s and 23 s (161 s before the candidate screening, at load ~20).
 
 Run: ``python benchmarks/bench_calibrate.py`` after ``source scripts/env.sh``.
 """
