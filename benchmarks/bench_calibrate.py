@@ -16,12 +16,12 @@ Timed:
 The last line is the headline: budgets / measured for both.
 
 Measured 2026-12-25 (2 cores, load average 1.5, nothing else running; 13 parameters with
-the vane presliding, released after the others): calibration 30 s, diagnosis 8 s
-(budget/measured 10.1 and 7.9). The diagnosis names entrained_air (held-out gap 0.148 ->
-0.002) but reads *partially explained*: on this model-form bench the floor is 0.001 with a
-tolerance that rounds to 0 (it scales with the floor), so a left-over 0.002 counts as above
-it.  Earlier (12 parameters, load average 6-9 from other jobs): calibration 118 s and
-84 s, diagnosis 44 s and 23 s (161 s before the candidate screening, at load ~20).
+the vane presliding, released after the others): calibration 30 s and 35 s, diagnosis 8 s
+and 7 s; explained by entrained_air (held-out gap 0.148 -> 0.002, floor 0.001 +- 0.005, the
+tolerance at its resolution; before that resolution the same run read *partially
+explained*, 0.002 above a tolerance that rounded to 0).  Earlier (12 parameters, load
+average 6-9 from other jobs): calibration 118 s and 84 s, diagnosis 44 s and 23 s (161 s
+before the candidate screening, at load ~20).
 
 Run: ``python benchmarks/bench_calibrate.py`` after ``source scripts/env.sh``.
 """

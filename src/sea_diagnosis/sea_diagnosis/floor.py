@@ -33,8 +33,9 @@ experiments says nothing about a repeat).  The scatter of one experiment's figur
 Today's run and the floor's estimate (``m`` runs) both scatter, so the difference of the
 two means over ``K`` experiments has the standard deviation
 ``sigma = sqrt(sum_k s_k^2 (1 + 1 / m_k)) / K``, and ``tolerance = 2 sigma`` (a healthy
-repeat lies within it about 95 % of the time when the scatter is normal).  Today's gap is
-"at the floor" when it is at most ``floor + tolerance``.  On the other-form bench: floor
+repeat lies within it about 95 % of the time when the scatter is normal), and never less
+than :data:`RESOLUTION` (0.005).  Today's gap is "at the floor" when it is at most
+``floor + tolerance``.  On the other-form bench: floor
 0.056, tolerance 0.013.
 """
 
@@ -65,6 +66,11 @@ to (in-sample).  A diagnosis ranks by its training runs only when they changed s
 calibration beyond it (:func:`sea_diagnosis.engine.ranks_on_held`)."""
 COVERAGE_SIGMA = 2.0
 """Standard deviations of the floor's scatter that the tolerance spans (about 95 %)."""
+RESOLUTION = 0.005
+"""Smallest tolerance (excess NRMSE).  The sampling scatter scales with the floor, so a
+calibration that fits its bench almost exactly (floor 0.001) would otherwise count a gap
+of 0.002 as a change; differences this small are far below anything the candidates'
+detection limits resolve."""
 
 
 @dataclass(frozen=True)
@@ -124,7 +130,8 @@ class Floor:
                 s2 = vals[0] ** 2 / (2.0 * n_eff)
             var += s2 * (1.0 + 1.0 / m)
         k = len(keys)
-        return float(np.mean(means)), float(COVERAGE_SIGMA * math.sqrt(var) / k)
+        return float(np.mean(means)), max(float(COVERAGE_SIGMA * math.sqrt(var) / k),
+                                          RESOLUTION)
 
     @property
     def tolerance(self) -> float:

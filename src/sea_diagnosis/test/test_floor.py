@@ -86,3 +86,16 @@ def test_rescoring_stored_results_changes_only_the_verdict_rule() -> None:
                                         'after': {'no_change_since_calibration': 1}}
     same = rescore({'bench': 'exact', 'cases': cases}, None)
     assert all(r['verdict_after'] == r['verdict_before'] for r in same['cases'])
+
+
+def test_tolerance_of_a_nearly_exact_calibration_is_the_resolution() -> None:
+    """A floor of 0.001 (the model's own form): 2 sigma of its sampling scatter is about
+    1e-4, so the tolerance is the resolution, 0.005, and a left-over 0.002 is at the
+    floor."""
+    from sea_diagnosis.floor import RESOLUTION
+
+    fl = Floor({'r': _run('x', 0.001, 50.0)}, True, 30.0)
+    f, tol = fl.judge(['x'])
+    assert f == pytest.approx(0.001)
+    assert tol == RESOLUTION == 0.005
+    assert 0.002 <= f + tol
