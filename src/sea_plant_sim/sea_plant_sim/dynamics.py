@@ -54,7 +54,7 @@ import numba as nb
 import numpy as np
 
 from sea_plant_sim.fluid import accumulator_pressure, bulk_modulus, check_valve_flow
-from sea_plant_sim.friction import damping_slope, stribeck_split
+from sea_plant_sim.friction import dahl, damping_slope, stribeck_split
 from sea_plant_sim.params import (
     K_ACC_N,
     K_AF_A,
@@ -306,11 +306,10 @@ def rhs(x: np.ndarray, u: np.ndarray, k: np.ndarray, f: np.ndarray, jm: np.ndarr
         zv = x[X_ZV]
         tf_i = zv + k[K_AF_F] * wv
         dtf_i = k[K_AF_F]
-        f[X_ZV] = sigma_v * (wv - abs(wv) * zv / tc_v)
+        f[X_ZV], dz_dw, dz_dz = dahl(wv, zv, sigma_v, tc_v)
         if want_jac:
-            swv = 1.0 if wv > 0.0 else (-1.0 if wv < 0.0 else 0.0)
-            jm[X_ZV, X_WV] = sigma_v * (1.0 - swv * zv / tc_v)
-            jm[X_ZV, X_ZV] = -sigma_v * abs(wv) / tc_v
+            jm[X_ZV, X_WV] = dz_dw
+            jm[X_ZV, X_ZV] = dz_dz
             jm[X_WV, X_ZV] = -1.0 / k[K_JV]
         t_slope = k[K_AF_F] * wv
     else:
@@ -390,13 +389,11 @@ def rhs(x: np.ndarray, u: np.ndarray, k: np.ndarray, f: np.ndarray, jm: np.ndarr
     sigma = k[K_HYS_SIGMA]
     z_max = k[K_HYS_ZMAX]
     if sigma > 0.0 and z_max > 0.0:
-        f[X_Z] = sigma * (rate - abs(rate) * z / z_max)
+        f[X_Z], dz_dr, dz_dz = dahl(rate, z, sigma, z_max)
         if want_jac:
-            srate = 1.0 if rate > 0.0 else (-1.0 if rate < 0.0 else 0.0)
-            dz_dr = sigma * (1.0 - srate * z / z_max)
             jm[X_Z, X_WV] = dz_dr
             jm[X_Z, X_WO] = -dz_dr
-            jm[X_Z, X_Z] = -sigma * abs(rate) / z_max
+            jm[X_Z, X_Z] = dz_dz
     else:
         f[X_Z] = 0.0
 

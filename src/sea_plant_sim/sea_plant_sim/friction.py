@@ -1,4 +1,4 @@
-"""Stribeck friction (Simscape form) and its velocity derivative.
+"""Friction laws: Stribeck friction (Simscape form) and its velocity derivative, and Dahl's law.
 
     T_f(w) = sqrt(2e) (T_brk - T_C) exp(-(w/w_st)^2) (w/w_st)
              + T_C tanh(w/w_Coul) + f w
@@ -16,7 +16,16 @@ import math
 
 import numba as nb
 
-__all__ = ['damping_slope', 'stribeck', 'stribeck_split', 'stribeck_torque']
+__all__ = ['dahl', 'damping_slope', 'stribeck', 'stribeck_split', 'stribeck_torque']
+
+
+@nb.njit(cache=True, inline='always', error_model='numpy')
+def dahl(rate: float, z: float, sigma: float, z_max: float) -> tuple[float, float, float]:
+    """Dahl's law ``dz/dt = sigma (rate - |rate| z / z_max)`` and its derivatives
+    ``d/d rate`` and ``d/dz`` (the spring's hysteresis and the vane's presliding bristle)."""
+    srate = 1.0 if rate > 0.0 else (-1.0 if rate < 0.0 else 0.0)
+    return (sigma * (rate - abs(rate) * z / z_max), sigma * (1.0 - srate * z / z_max),
+            -sigma * abs(rate) / z_max)
 
 
 @nb.njit(cache=True, inline='always', error_model='numpy')
