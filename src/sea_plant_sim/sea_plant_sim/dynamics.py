@@ -53,7 +53,12 @@ import math
 import numba as nb
 import numpy as np
 
-from sea_plant_sim.fluid import accumulator_pressure, bulk_modulus, check_valve_flow
+from sea_plant_sim.fluid import (
+    accumulator_pressure,
+    bulk_modulus,
+    check_valve_flow,
+    orifice_flow,
+)
 from sea_plant_sim.friction import dahl, damping_slope, stribeck_split
 from sea_plant_sim.params import (
     K_ACC_N,
@@ -244,11 +249,8 @@ def rhs(x: np.ndarray, u: np.ndarray, k: np.ndarray, f: np.ndarray, jm: np.ndarr
     g_orif = 0.0
     k_orif = k[K_K_ORIF]
     if k_orif > 0.0:
-        # turbulent (orifice) leakage, laminar near dp = 0: q = k_o dp / sqrt(|dp| + p_t)
-        adp_o = abs(dp) + k[K_P_ORIF]
-        s_orif = math.sqrt(adp_o)
-        q_ab += k_orif * dp / s_orif
-        g_orif = k_orif * (0.5 * abs(dp) + k[K_P_ORIF]) / (adp_o * s_orif)
+        q_orif, g_orif = orifice_flow(dp, k_orif, k[K_P_ORIF])
+        q_ab += q_orif
     q_a = d_p * wp - q_ab - k_ext * (pa - k[K_P_CASE]) + q_cva - d_a * wv
     q_b = -d_p * wp + q_ab - k_ext * (pb - k[K_P_CASE]) + q_cvb + d_a * wv
     s_a = k[K_THALF] + thv

@@ -1,4 +1,5 @@
-"""Fluid laws: aerated-liquid bulk modulus, accumulator gas, check valves, hose losses.
+"""Fluid laws: aerated-liquid bulk modulus, accumulator gas, check valves, orifice leakage,
+hose losses.
 
 The numba functions return a value and its derivative, because the implicit
 integrator needs the Jacobian.  Pressures are absolute (Pa).
@@ -29,7 +30,7 @@ import numba as nb
 
 __all__ = [
     'accumulator_pressure', 'bulk_modulus', 'check_valve_flow', 'free_air_share',
-    'hose_loss_figures', 'specific_volume',
+    'hose_loss_figures', 'orifice_flow', 'specific_volume',
 ]
 
 
@@ -119,6 +120,19 @@ def check_valve_flow(opening_pa: float, conductance: float,
         return (conductance * opening_pa * opening_pa / (2.0 * transition_pa),
                 conductance * opening_pa / transition_pa)
     return conductance * (opening_pa - 0.5 * transition_pa), conductance
+
+
+@nb.njit(cache=True, inline='always', error_model='numpy')
+def orifice_flow(dp_pa: float, k_orifice: float, transition_pa: float) -> tuple[float, float]:
+    """Turbulent (orifice) leakage across the pump and its derivative versus ``dp``.
+
+    ``q = k_o dp / sqrt(|dp| + p_t)``: ``q ~ sqrt(dp)`` well above ``p_t``, laminar
+    (``q ~ dp / sqrt(p_t)``) near ``dp = 0``, so that the derivative stays finite.
+    """
+    adp = abs(dp_pa) + transition_pa
+    s = math.sqrt(adp)
+    return (k_orifice * dp_pa / s,
+            k_orifice * (0.5 * abs(dp_pa) + transition_pa) / (adp * s))
 
 
 def hose_loss_figures(flow_m3_s: float, bore_m: float, length_m: float,

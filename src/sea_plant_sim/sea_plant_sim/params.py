@@ -34,6 +34,7 @@ import yaml
 from sea_msgs_py import datasheet as ds
 from sea_msgs_py.jit import refresh_stale_cache
 from sea_msgs_py.params import ParameterError, ParamSchema, ParamSpec, flatten
+from sea_plant_sim.fluid import orifice_flow
 
 __all__ = [
     'CALIBRATION_KEY', 'PROFILE_DIR', 'SCHEMA', 'UNITS', 'ParameterError', 'PlantParams',
@@ -110,7 +111,7 @@ _TABLE = [
           0.0, gt=True),
     _spec('pump.orifice_leakage_fraction', 0.0, '-',
           'turbulent (orifice, sqrt dp) internal leakage: share of the nominal flow D_p w_nom '
-          'lost at the nominal pressure (laminar below lines.orifice_transition_pa)', 0.0, 1.0),
+          'lost at the nominal pressure (laminar below pump.orifice_transition_pa)', 0.0, 1.0),
     _spec('pump.orifice_transition_pa', 1.0e4, 'Pa',
           'pressure difference below which the orifice leakage turns laminar (smooth)',
           0.0, gt=True),
@@ -533,6 +534,23 @@ class PlantParams:
                 * v['pump.nominal_speed_rad_s'] / v['pump.nominal_pressure_pa'])
 
     @property
+    def orifice_coefficient(self) -> float:
+        """k_o of the orifice leakage ``q = k_o dp / sqrt(|dp| + p_t)``
+        (:func:`~sea_plant_sim.fluid.orifice_flow`): ``k_o sqrt(dp_nom) = x D_p w_nom``."""
+        v = self._values
+        return (v['pump.orifice_leakage_fraction'] * v['pump.displacement_m3_per_rad']
+                * v['pump.nominal_speed_rad_s'] / math.sqrt(v['pump.nominal_pressure_pa']))
+
+    def pump_leakage_m3_per_s(self, dp_pa: float) -> float:
+        """Steady flow lost by the pump at a pressure difference ``dp_pa``, m^3/s: the
+        laminar leakage (:attr:`leakage_coefficient_m3_per_s_pa`, its external share
+        counted across ``dp`` as the volumetric efficiency counts it) plus the orifice
+        leakage (:func:`~sea_plant_sim.fluid.orifice_flow`)."""
+        q_orif, _ = orifice_flow(float(dp_pa), self.orifice_coefficient,
+                                 self._values['pump.orifice_transition_pa'])
+        return self.leakage_coefficient_m3_per_s_pa * float(dp_pa) + q_orif
+
+    @property
     def pump_friction_at_shaft(self) -> tuple[float, float, float, float]:
         """(breakaway N m, Coulomb N m, viscous N m s/rad, breakaway velocity rad/s) at the
         pump shaft, after referring the table from the actuator if so configured."""
@@ -699,9 +717,7 @@ class PlantParams:
         k[K_CM_SENS] = v['sensors.current_monitor_v_per_a']
         k[K_CM_NOISE] = v['sensors.current_monitor_noise_v']
         k[K_SUBSTEPS] = float(v['integrator.substeps'])
-        # orifice leakage q = k_o dp / sqrt(|dp| + p_t): k_o sqrt(dp_nom) = x D_p w_nom
-        k[K_K_ORIF] = (v['pump.orifice_leakage_fraction'] * v['pump.displacement_m3_per_rad']
-                       * v['pump.nominal_speed_rad_s'] / math.sqrt(v['pump.nominal_pressure_pa']))
+        k[K_K_ORIF] = self.orifice_coefficient
         k[K_P_ORIF] = v['pump.orifice_transition_pa']
         k[K_BACKLASH] = 0.5 * v['spring.backlash_rad']
         k[K_DEADBAND] = v['sensors.spring_encoder_deadband_rad']

@@ -86,6 +86,28 @@ def test_orifice_leakage_follows_the_square_root_law() -> None:
         -_orifice_flow(on, base, p_b + 0.04 * dp_nom, p_b), rel=1e-6)
 
 
+def test_steady_pump_leakage_is_the_plants_own_flow() -> None:
+    """``PlantParams.pump_leakage_m3_per_s`` (what a diagnosis reports of a fitted leak)
+    is the flow the plant loses at rest: laminar plus orifice leakage from A to B, read
+    from the state's rates with the external leak off (it drains to the case, not across
+    the pump), at pressures of the bench's runs and at the nominal point."""
+    base = load_profile('as_built').with_overrides({'pump.external_leakage_fraction': 0.0})
+    leaky = base.with_overrides({'pump.volumetric_efficiency': 0.8,
+                                 'pump.total_efficiency': 0.8 * 0.9,
+                                 'pump.orifice_leakage_fraction': 0.05})
+    tight = base.with_overrides({'pump.volumetric_efficiency': 1.0,
+                                 'pump.total_efficiency': 0.9})
+    p_b = 5 * BAR
+    for dp in (0.05 * BAR, 1.0 * BAR, 2.5 * BAR, base['pump.nominal_pressure_pa']):
+        q_plant = _orifice_flow(leaky, tight, p_b + dp, p_b)
+        assert leaky.pump_leakage_m3_per_s(dp) == pytest.approx(q_plant, rel=2e-3)
+    # at the nominal point: the two shares of the nominal flow, less the orifice's
+    # smoothing (p_t = 0.1 bar against 40 bar)
+    q_nom = base['pump.displacement_m3_per_rad'] * base['pump.nominal_speed_rad_s']
+    assert leaky.pump_leakage_m3_per_s(base['pump.nominal_pressure_pa']) == pytest.approx(
+        0.25 * q_nom, rel=1e-3)
+
+
 def test_backlash_is_a_dead_zone_of_the_spring() -> None:
     """No elastic torque within +-play/2, then k (|d| - play/2)."""
     play = 0.02
