@@ -73,6 +73,7 @@ from .data import BenchRun, model_for
 from .errors import DiagnosisError
 from .fitting import ParamEstimate
 from .floor import FLOOR_KEY, TRAINING_FLOOR_KEY, Floor, measure_floor
+from .recorded_range import LEAKAGE_KEYS, leakage_in_range
 from .runner import simulate
 
 __all__ = ['CalEstimate', 'CalParam', 'CalibratedProfile', 'calibrate', 'default_parameters']
@@ -241,6 +242,9 @@ class CalibratedProfile:
     provenance: dict[str, Any] = field(default_factory=dict)
     floor: Floor | None = None
     training_floor: Floor | None = None
+    leakage: dict | None = None
+    """The pump leakage before and after where the runs saw it
+    (:func:`~sea_diagnosis.recorded_range.leakage_in_range`)."""
 
     def estimate(self, name: str) -> CalEstimate:
         """The estimate of parameter ``name``."""
@@ -259,6 +263,7 @@ class CalibratedProfile:
             'not_present': [e.name for e in self.estimates if e.absent],
             'gap_model_vs_healthy_bench': {'before': self.gap_before, 'after': self.gap_after},
             'n_evaluations': self.n_evaluations, 'wall_s': self.wall_s,
+            **({'leakage_in_recorded_range': self.leakage} if self.leakage else {}),
             **({FLOOR_KEY: self.floor.to_dict()} if self.floor is not None else {}),
             **({TRAINING_FLOOR_KEY: self.training_floor.to_dict()}
                if self.training_floor is not None else {}),
@@ -541,9 +546,11 @@ def calibrate(runs: Sequence[BenchRun], model: str | Path | PlantParams = 'as_bu
     say(f'done: worst excess NRMSE '
         f'{max(g["overall_excess_nrmse"] for g in gap_after.values()):.3f} '
         f'({n_eval[0]} model evaluations, {wall:.0f} s)')
+    leakage = (leakage_in_range(runs + list(held_out), base, calibrated)
+               if LEAKAGE_KEYS & overrides.keys() else None)
     return CalibratedProfile(model_name, base_values, calibrated, overrides,
                              estimates, ctx.delay, run_info, gap_before, gap_after, f_c,
-                             n_eval[0], wall, provenance, floor, training_floor)
+                             n_eval[0], wall, provenance, floor, training_floor, leakage)
 
 
 def _gaps(ctx: _Ctx, sims: Sequence[Mapping[str, np.ndarray]]) -> dict[str, dict]:

@@ -115,6 +115,7 @@ from .fitting import FitOutcome, ParamEstimate, fit_parameters, neg2_log_likelih
 from .floor import TRAINING_FLOOR_KEY, Floor, floor_of_profile
 from .lines import LineSummary, compare_lines, run_lines, summarize
 from .locate import RunLocation, locate_run, residual_band
+from .recorded_range import LEAKAGE_KEYS, leakage_in_range
 from .runner import simulate
 
 __all__ = ['AMBIGUOUS', 'EXPLAINED', 'NO_CHANGE', 'NO_GAP', 'PARTIAL', 'UNEXPLAINED',
@@ -297,6 +298,7 @@ class Diagnosis:
     floor: dict | None = None
     drop_one: list[dict] = field(default_factory=list)
     detection_limits: list[dict] = field(default_factory=list)
+    leakage: dict | None = None
 
     def selected_names(self) -> list[str]:
         return [s['name'] for s in self.selected]
@@ -317,6 +319,7 @@ class Diagnosis:
             'ambiguity': self.ambiguity, 'calibration': self.calibration,
             'floor': self.floor, 'gaps_apart': self.gaps_apart(),
             'drop_one': self.drop_one, 'detection_limits': self.detection_limits,
+            'leakage': self.leakage,
         }
 
     def gaps_apart(self) -> dict:
@@ -957,6 +960,8 @@ def diagnose(runs: Sequence[BenchRun], model: str | Path | PlantParams, *,
                               {f'input->{PRIMARY}': ctx.bench_lines[i]}) for i in all_idx]
                   if terms else nominal_locs)
     selected = _selected_terms(ctx, terms, latest)
+    leakage = (leakage_in_range(runs, nominal, final_model.params)
+               if any(LEAKAGE_KEYS & s['plant_changes'].keys() for s in selected) else None)
     gap_after = {'held_out': final_eval.headline(held_lab),
                  'training': final_eval.headline(tr_lab)}
     residual = []
@@ -980,7 +985,8 @@ def diagnose(runs: Sequence[BenchRun], model: str | Path | PlantParams, *,
                      final=final_eval, final_locations=final_locs, residual=residual,
                      gap_before=gap_before, gap_after=gap_after,
                      wall_s=time.perf_counter() - t_start, signals=signals,
-                     ambiguity=ambiguity, drop_one=drop_one, detection_limits=limits, **base)
+                     ambiguity=ambiguity, drop_one=drop_one, detection_limits=limits,
+                     leakage=leakage, **base)
 
 
 def detection_limits(ctx: _Context, candidates: Sequence[str], threshold: float,

@@ -307,6 +307,9 @@ def diagnosis_markdown(dg: Diagnosis, figures: Sequence[str] = ()) -> str:
                          _f(s['gap_without_held_out'].get('overall_excess_nrmse'), '.3f')]
                         for s in dg.selected]), '']
 
+        if dg.leakage is not None:
+            md += _leakage_lines(dg.leakage)
+
     # ---- 4. how far
     md += ['## 4. How far the gap shrinks', '']
     for part, label in (('held_out', 'held-out runs'), ('training', 'training runs')):
@@ -325,6 +328,25 @@ def diagnosis_markdown(dg: Diagnosis, figures: Sequence[str] = ()) -> str:
     if figures:
         md += ['## Figures', ''] + [f'![{Path(f).stem}]({f})' for f in figures] + ['']
     return '\n'.join(md)
+
+
+def _leakage_lines(leak: Mapping[str, Any]) -> list[str]:
+    """The fitted pump leakage where the runs saw it, and at the nominal point."""
+    dp, before, after = leak['dp_pa'], leak['before_m3_per_s'], leak['after_m3_per_s']
+    names = {'rms': 'RMS of the runs', 'max': 'largest in the runs',
+             'nominal': 'nominal point' + (' (extrapolated)' if leak['extrapolated'] else '')}
+    rows = [[names[k], _f(dp[k] / 1e5, '.3g'), _f(before[k] * 6e4, '.3g'),
+             _f(after[k] * 6e4, '.3g'),
+             _f(after[k] / before[k], '.2f') if before[k] > 0 else '—'] for k in names]
+    md = ['**The pump leakage where the runs saw it.** A leak is fitted on the pressures the '
+          'runs reached; beyond them the laws part (a laminar and an orifice leak equal at '
+          '1 bar differ by a factor of six at 40 bar).']
+    if leak['extrapolated']:
+        md[0] += (' The nominal point of the volumetric efficiency lies beyond the largest '
+                  'recorded |ΔP|: its figure is the fitted law\'s extrapolation, not a '
+                  'measurement.')
+    return md + ['', markdown_table(['|ΔP|', 'bar', 'model L/min', 'diagnosed L/min',
+                                     'ratio'], rows), '']
 
 
 def _response(lines: Sequence[Line]) -> FrequencyResponse | None:

@@ -699,10 +699,6 @@ def thesis_case(out_dir: str | Path, *, jobs: int = 2, models: Sequence[str] = (
 # --------------------------------------------------------------------------
 # Other-form benches: the independent emulator, calibrated first
 # --------------------------------------------------------------------------
-NOMINAL_SPEED_RAD_S = 188.0
-NOMINAL_DP_PA = 40e5
-"""The pump's nominal point (40 bar, 188 rad/s) at which a leakage law of another form is
-compared with the candidate's volumetric efficiency."""
 HEALTHY_SEED = 9
 """Noise seed of the other bench's healthy reference runs (the calibration's bags)."""
 
@@ -760,15 +756,6 @@ def healthy_and_repeat(plans: Mapping[str, ExperimentPlan], variant: str = HEALT
     return _HEALTHY_SETS[key]
 
 
-def _eta_v(changes: Mapping[str, Any], variant: str = HEALTHY_DEFAULT) -> float:
-    """Volumetric efficiency of the emulated pump at the nominal point (laminar + sqrt
-    leakage with ``changes``): the comparable value of the candidate ``pump_leakage``."""
-
-    spec = healthy_spec(variant=variant, **dict(changes))
-    q = steady_leakage_m3_per_s(spec, NOMINAL_DP_PA)
-    return 1.0 - q / (spec.pump_displacement_m3_per_rad * NOMINAL_SPEED_RAD_S)
-
-
 def _scaled(prefix: str, factor: float) -> dict[str, float]:
 
     h = healthy_spec()
@@ -783,28 +770,44 @@ def _leak(factor: float) -> dict[str, float]:
             'leak_turbulent_m3_per_s_sqrtpa': h.leak_turbulent_m3_per_s_sqrtpa * factor}
 
 
-def _leak_effect(factor: float, variant: str) -> TrueEffect:
-    """The emulator's leakage x ``factor`` (laminar and sqrt(dp) alike): true names
-    ``pump_leakage`` (value: the volumetric efficiency at the nominal point) and
-    ``orifice_leakage`` (the library's sqrt(dp) law)."""
+def _leak_effect() -> TrueEffect:
+    """The emulator's leakage (laminar and sqrt(dp) alike): true names ``pump_leakage``
+    and ``orifice_leakage`` (the library's sqrt(dp) law).  No parameter value is
+    comparable (the laws differ, and the volumetric efficiency is defined at 40 bar, far
+    beyond the runs' pressures): the leak flow is compared where the runs saw it
+    (:func:`leakage_error`)."""
     alternatives = ('orifice_leakage',) if 'orifice_leakage' in EFFECTS else ()
-    return TrueEffect('pump_leakage', _eta_v(_leak(factor), variant), False, alternatives)
+    return TrueEffect('pump_leakage', float('nan'), False, alternatives)
 
 
-def other_cases(variant: str = HEALTHY_DEFAULT) -> list[Case]:
-    """Cases on the independent bench (:mod:`sea_diagnosis.other_bench`).
+def leakage_error(case: Case, dg: Diagnosis, variant: str = HEALTHY_DEFAULT) -> float | None:
+    """Error of the diagnosed pump leakage on the other bench, compared where the runs saw
+    it: the diagnosed model's steady leak at the runs' RMS ``|dp|``
+    (:attr:`~sea_diagnosis.engine.Diagnosis.leakage`) against the emulator's own law at
+    that ``dp``, as ``fitted / true - 1``; None when the case has no leakage or the
+    diagnosis named no leakage term."""
+    if dg.leakage is None or not any(e.candidate == 'pump_leakage' for e in case.effects):
+        return None
+    dp_pa = dg.leakage['dp_pa']['rms']
+    true = steady_leakage_m3_per_s(healthy_spec(variant=variant, **case.overrides), dp_pa)
+    return float(dg.leakage['after_m3_per_s']['rms'] / true - 1.0)
+
+
+def other_cases() -> list[Case]:
+    """Cases on the independent bench (:mod:`sea_diagnosis.other_bench`), the same on
+    every healthy variant (:data:`~sea_diagnosis.other_bench.HEALTHY_VARIANTS`; the notes
+    give bench ``a``'s constants).
 
     Every effect has a law unlike the candidate's; the healthy bench itself differs from
     ``as_built`` in form (LuGre friction, laminar + sqrt leakage, dissolving polytropic
     air, Dahl softening spring).  A true value is given where one is comparable with the
-    candidate's parameter (leakage: the volumetric efficiency at 40 bar and 188 rad/s;
-    friction: the factor on every level; air: the free fraction at 1 atm; stiffness: true /
-    calibrated; hysteresis: the Dahl band, N·m; delay: periods; backlash: the total play,
-    rad; sensor dead band: the total width of its play, rad; amplifier gain: the factor;
-    current loop: its bandwidth, Hz), each on the healthy bench ``variant``
-    (:data:`~sea_diagnosis.other_bench.HEALTHY_VARIANTS`; the notes give bench ``a``'s
-    constants).  The leakage is named truly by either leakage law of the library
-    (:attr:`TrueEffect.alternatives`).
+    candidate's parameter (friction: the factor on every level; air: the free fraction at
+    1 atm; stiffness: true / calibrated; hysteresis: the Dahl band, N·m; delay: periods;
+    backlash: the total play, rad; sensor dead band: the total width of its play, rad;
+    amplifier gain: the factor; current loop: its bandwidth, Hz).  The leakage has no
+    comparable parameter; its flow is compared where the runs saw it
+    (:func:`leakage_error`).  The leakage is named truly by either leakage law of the
+    library (:attr:`TrueEffect.alternatives`).
     An effect whose candidate (by the name given here) is not in the library is out of
     library: the current clip always (no candidate has a clip); dead band, hose
     compliance, backlash, amplifier gain, current loop and pump mechanical efficiency only
@@ -813,9 +816,9 @@ def other_cases(variant: str = HEALTHY_DEFAULT) -> list[Case]:
     k_cal = 160.0
     nan = float('nan')
     singles: list[tuple[str, dict[str, Any], tuple[TrueEffect, ...], int, str]] = [
-        ('o_leakage_large', _leak(4.0), (_leak_effect(4.0, variant),), 0,
+        ('o_leakage_large', _leak(4.0), (_leak_effect(),), 0,
          'laminar + sqrt leakage x 4'),
-        ('o_leakage_small', _leak(2.0), (_leak_effect(2.0, variant),), 0,
+        ('o_leakage_small', _leak(2.0), (_leak_effect(),), 0,
          'laminar + sqrt leakage x 2'),
         ('o_air_2pct', {'air_fraction': 0.02}, (TrueEffect('entrained_air', 0.02, False),), 0,
          'polytropic n 1.2, dissolving above 30 bar'),
@@ -873,12 +876,12 @@ def other_cases(variant: str = HEALTHY_DEFAULT) -> list[Case]:
                           next(seeds), note, 'other'))
     leak_air = {**_leak(4.0), 'air_fraction': 0.02}
     cases.append(Case('o_leakage+air', 'combination',
-                      (_leak_effect(4.0, variant), TrueEffect('entrained_air', 0.02, False)),
+                      (_leak_effect(), TrueEffect('entrained_air', 0.02, False)),
                       leak_air, 0, next(seeds),
                       'leakage x 4, air 2 %', 'other'))
     thesis = {**_leak(5.0), 'air_fraction': 0.02, **_scaled('vane', 10.0),
               'spring_deadband_rad': 1.0 / k_cal}
-    effects = [_leak_effect(5.0, variant),
+    effects = [_leak_effect(),
                TrueEffect('entrained_air', 0.02, False),
                TrueEffect('actuator_friction', 10.0, False)]
     if 'sensor_play' in EFFECTS:
@@ -1100,6 +1103,8 @@ def run_other_case(case: Case, calibration: Calibration, *,
     dg = diagnose(runs, calibration.model, train=train, options=options,
                   floor=calibration.floor, training_floor=calibration.training_floor)
     scores = score_case(case, dg, runs[0].setup.control_period_s * 1e3)
+    if 'pump_leakage' in scores.get('param_error', {}):
+        scores['param_error']['pump_leakage'] = leakage_error(case, dg, calibration.variant)
     change = bench_change(runs, *healthy_and_repeat(plans, calibration.variant),
                           analysis_band_hz(runs))
     scores['bench_change'] = change

@@ -90,6 +90,12 @@ def test_orifice_leakage_of_zero_is_not_present_not_at_bound(runs):
     section = cal.calibration_section()
     assert 'orifice_leakage_fraction' in section['not_present']
     assert 'orifice_leakage_fraction' not in section['at_bound']
+    # the leak where the runs saw it is the bench's own (laminar only), and the nominal
+    # point (40 bar) lies beyond these sub-bar runs
+    leak = section['leakage_in_recorded_range']
+    assert leak['extrapolated'] and leak['dp_pa']['max'] < 0.25 * leak['dp_pa']['nominal']
+    assert leak['after_m3_per_s']['rms'] == pytest.approx(
+        base.pump_leakage_m3_per_s(leak['dp_pa']['rms']), rel=0.05)
 
 
 def test_pump_efficiencies_split_into_laminar_leakage_and_mechanical_efficiency():

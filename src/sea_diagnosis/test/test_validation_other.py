@@ -113,3 +113,49 @@ def test_another_labs_healthy_bench_differs_beyond_noise_and_refuses_a_clash() -
         generate_other_runs(clash, plans=PLANS, variant='b')
     with pytest.raises(ValueError, match='unknown healthy bench'):
         generate_other_runs(lab_b, plans=PLANS, variant='z')
+
+
+def test_leakage_is_reported_and_scored_where_the_runs_saw_it() -> None:
+    """A leak fitted at 1-2 bar is given at the runs' RMS and largest |dp| and at the
+    nominal point (flagged as extrapolated), and the harness compares it with the
+    emulator's law at the RMS |dp|: an orifice model matched to the emulator's x 4 leak
+    there scores near zero, though its volumetric efficiency at 40 bar differs by far
+    more (the laws part beyond the runs)."""
+    from types import SimpleNamespace
+
+    from sea_diagnosis.engine import leakage_in_range
+    from sea_diagnosis.other_bench import healthy_spec, steady_leakage_m3_per_s
+    from sea_diagnosis.validation import leakage_error
+    from sea_plant_sim.params import load_profile
+
+    t = np.linspace(0.0, 10.0, 10001)
+    run = SimpleNamespace(signals={'dp_pa': 2.0e5 * np.sin(2 * np.pi * t)})
+    case = next(c for c in other_cases() if c.name == 'o_leakage_large')
+    spec = healthy_spec(**case.overrides)
+    model = load_profile('as_built')
+    rms = 2.0e5 / np.sqrt(2.0)
+    # the orifice share that gives the emulator's leak at the RMS |dp|
+    unit = model.with_overrides({'pump.orifice_leakage_fraction': 0.1})
+    base_q = model.pump_leakage_m3_per_s(rms)
+    share = 0.1 * (steady_leakage_m3_per_s(spec, rms) - base_q) / (
+        unit.pump_leakage_m3_per_s(rms) - base_q)
+    fitted = model.with_overrides({'pump.orifice_leakage_fraction': share})
+    leak = leakage_in_range([run], model, fitted)
+    assert leak['dp_pa']['rms'] == pytest.approx(rms, rel=1e-3)
+    assert leak['dp_pa']['max'] == pytest.approx(2.0e5, rel=1e-6)
+    assert leak['extrapolated']
+    for point, dp in leak['dp_pa'].items():
+        assert leak['after_m3_per_s'][point] == pytest.approx(
+            fitted.pump_leakage_m3_per_s(dp))
+        assert leak['before_m3_per_s'][point] == pytest.approx(model.pump_leakage_m3_per_s(dp))
+    dg = SimpleNamespace(leakage=leak)
+    assert leakage_error(case, dg) == pytest.approx(0.0, abs=2e-3)
+    nominal = model['pump.nominal_pressure_pa']
+    at_40_bar = (leak['after_m3_per_s']['nominal']
+                 / steady_leakage_m3_per_s(spec, nominal) - 1.0)
+    assert abs(at_40_bar) > 0.15
+    # the healthy model's leak is compared with the x 4 bench (the case's change applies)
+    unchanged = SimpleNamespace(leakage=leakage_in_range([run], model, model))
+    healthy_q = steady_leakage_m3_per_s(healthy_spec(), rms)
+    assert leakage_error(case, unchanged) == pytest.approx(
+        base_q / (4.0 * healthy_q) - 1.0, rel=0.02)

@@ -89,6 +89,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f'floor (model vs healthy bench): {result.floor.text()}')
     if result.delay_periods:
         print(f'  set-point delay: {result.delay_periods} control period(s)')
+    if result.leakage is not None:
+        dp, q = result.leakage['dp_pa'], result.leakage['after_m3_per_s']
+        print('pump leakage where the runs saw it: '
+              f'{q["rms"] * 6e4:.3g} L/min at {dp["rms"] / 1e5:.3g} bar (RMS of the runs), '
+              f'{q["max"] * 6e4:.3g} L/min at {dp["max"] / 1e5:.3g} bar (largest); '
+              f'{q["nominal"] * 6e4:.3g} L/min at the nominal {dp["nominal"] / 1e5:.3g} bar'
+              + (' (extrapolated)' if result.leakage['extrapolated'] else ''))
     print(f'profile: {path}')
     return 0
 

@@ -109,7 +109,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     '(give --bench other)')
     args.healthy_bench = args.healthy_bench or HEALTHY_DEFAULT
     out = Path(args.out)
-    cases = (other_cases(args.healthy_bench) if args.bench == 'other'
+    cases = (other_cases() if args.bench == 'other'
              else draw_cases(args.seed))
     wanted = args.cases or (list(QUICK_OTHER if args.bench == 'other' else QUICK_EXACT)
                             if args.quick else None)
