@@ -60,7 +60,7 @@ from scipy import optimize
 
 from sea_plant_sim.params import PROFILE_DIR, PlantParams, load_profile
 
-from .candidates import ParamDef
+from .candidates import PUMP_FRICTION_LEVELS, VANE_FRICTION_LEVELS, ParamDef
 from .compare import (
     OBJECTIVE_WEIGHTS,
     BenchReference,
@@ -84,10 +84,6 @@ band, a few tens of Hz, lies far below fs / 8: the decimated residual keeps its 
 FD_STEP_U = 0.02
 """Forward-difference step of the Jacobian, in the unit coordinate."""
 MAX_DELAY_PERIODS = 4
-_AF = ('actuator.friction.breakaway_nm', 'actuator.friction.coulomb_nm',
-       'actuator.friction.viscous_nm_s_per_rad')
-_PF = ('pump.friction.breakaway_nm', 'pump.friction.coulomb_nm',
-       'pump.friction.viscous_nm_s_per_rad')
 ETA_M = 'pump.mechanical_efficiency'
 """Pseudo key: pump mechanical efficiency, eta_m = total / volumetric efficiency."""
 
@@ -126,7 +122,8 @@ def default_parameters(base: PlantParams) -> tuple[CalParam, ...]:
     p = ParamDef
     return (
         CalParam(p('actuator_friction', 'x', 0.1, 30.0, 'log', 1.0,
-                   'factor on the vane breakaway, Coulomb and viscous friction'), _AF, 'scale'),
+                   'factor on the vane breakaway, Coulomb and viscous friction'),
+                 VANE_FRICTION_LEVELS, 'scale'),
         CalParam(p('actuator_stribeck_velocity', 'x', 0.1, 10.0, 'log', 1.0,
                    'factor on the vane Stribeck (breakaway) velocity: the width of the '
                    'breakaway hump'),
@@ -136,7 +133,8 @@ def default_parameters(base: PlantParams) -> tuple[CalParam, ...]:
                    '(a Dahl bristle of stiffness T_C / this; 0 = none)'),
                  ('actuator.friction.presliding_deflection_rad',), refines=True),
         CalParam(p('pump_friction', 'x', 0.1, 30.0, 'log', 1.0,
-                   'factor on the pump breakaway, Coulomb and viscous friction'), _PF, 'scale'),
+                   'factor on the pump breakaway, Coulomb and viscous friction'),
+                 PUMP_FRICTION_LEVELS, 'scale'),
         CalParam(p('pump_mechanical_efficiency', '-', 0.30, 1.0, 'linear', eta_m,
                    'pump mechanical efficiency at the nominal point (pressure-dependent '
                    'friction k_tp |dp|)'), (ETA_M,)),

@@ -176,10 +176,11 @@ def _scale(base: PlantParams, names: Sequence[str], factor: float) -> dict[str, 
     return {n: base[n] * factor for n in names}
 
 
-_AF = ('actuator.friction.breakaway_nm', 'actuator.friction.coulomb_nm',
-       'actuator.friction.viscous_nm_s_per_rad')
-_PF = ('pump.friction.breakaway_nm', 'pump.friction.coulomb_nm',
-       'pump.friction.viscous_nm_s_per_rad')
+VANE_FRICTION_LEVELS = ('actuator.friction.breakaway_nm', 'actuator.friction.coulomb_nm',
+                        'actuator.friction.viscous_nm_s_per_rad')
+PUMP_FRICTION_LEVELS = ('pump.friction.breakaway_nm', 'pump.friction.coulomb_nm',
+                        'pump.friction.viscous_nm_s_per_rad')
+"""The friction levels a friction factor scales (vane and pump)."""
 
 
 def _leakage(base: PlantParams, v: Sequence[float], ctx: CandidateContext
@@ -195,12 +196,15 @@ def _air(base: PlantParams, v: Sequence[float], ctx: CandidateContext
 
 def _actuator_friction(base: PlantParams, v: Sequence[float], ctx: CandidateContext
                        ) -> tuple[dict[str, Any], int]:
-    return _scale(base, _AF, v[0]), 0
+    # the bristle's stiffness T_C / presliding is the seal's contact stiffness, kept: the
+    # presliding deflection grows with the level (LuGre's and Dahl's fixed sigma)
+    return _scale(base, (*VANE_FRICTION_LEVELS,
+                         'actuator.friction.presliding_deflection_rad'), v[0]), 0
 
 
 def _pump_friction(base: PlantParams, v: Sequence[float], ctx: CandidateContext
                    ) -> tuple[dict[str, Any], int]:
-    return _scale(base, _PF, v[0]), 0
+    return _scale(base, PUMP_FRICTION_LEVELS, v[0]), 0
 
 
 def _stiffness(base: PlantParams, v: Sequence[float], ctx: CandidateContext
@@ -356,7 +360,8 @@ CANDIDATES: dict[str, Candidate] = {c.name: c for c in (
               'stiffness (phase lag, lower resonance)'),
     Candidate('actuator_friction', 'actuator (vane) friction', 'effect',
               (ParamDef('scale', 'x', 0.2, 50.0, 'log', 1.0,
-                        'factor on the vane breakaway, Coulomb and viscous friction'),),
+                        'factor on the vane breakaway, Coulomb and viscous friction (and '
+                        'on the presliding deflection: the bristle stiffness is kept)'),),
               _actuator_friction, 'vane seal friction (Stribeck): torque lost between '
               'ΔP and the spring, no response to small inputs, stick-slip'),
     Candidate('pump_friction', 'pump friction', 'effect',

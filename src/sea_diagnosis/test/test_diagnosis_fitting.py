@@ -44,3 +44,22 @@ def test_a_fit_inside_the_range_is_neither():
     (e,) = out.estimates
     assert abs(e.value - 0.8) < 0.01
     assert not e.at_bound and not e.absent
+
+
+def test_vane_friction_factor_keeps_the_bristle_stiffness() -> None:
+    """``actuator_friction`` x 4 on a model with a presliding bristle: every level x 4,
+    and the bristle's stiffness T_C / presliding (the kernel's sigma) as it was, so the
+    presliding deflection grows with the level, as in a LuGre or Dahl law of fixed sigma;
+    without presliding it stays off."""
+    from sea_plant_sim.params import K_AF_SIGMA
+
+    soft = BASE.with_overrides({'actuator.friction.presliding_deflection_rad': 4e-4})
+    over, _ = get_candidate('actuator_friction').overrides(soft, (4.0,), CTX)
+    scaled = soft.with_overrides(over)
+    for key in ('actuator.friction.coulomb_nm', 'actuator.friction.breakaway_nm',
+                'actuator.friction.viscous_nm_s_per_rad'):
+        assert scaled[key] == 4.0 * soft[key]
+    assert scaled.kernel[K_AF_SIGMA] == soft.kernel[K_AF_SIGMA] > 0.0
+    assert scaled['actuator.friction.presliding_deflection_rad'] == 1.6e-3
+    off, _ = get_candidate('actuator_friction').overrides(BASE, (4.0,), CTX)
+    assert BASE.with_overrides(off).kernel[K_AF_SIGMA] == 0.0
