@@ -49,7 +49,7 @@ besides the search grid: a quantised sensor's objective is a needle at the true 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -60,8 +60,9 @@ from sea_plant_sim.params import PlantParams
 from .data import BenchRun
 from .errors import DiagnosisError
 
-__all__ = ['CANDIDATES', 'Candidate', 'CandidateContext', 'Model', 'ParamDef', 'build_model',
-           'candidate_names', 'get_candidate']
+__all__ = ['CANDIDATES', 'PUMP_FRICTION_LEVELS', 'VANE_FRICTION_LEVELS', 'Candidate',
+           'CandidateContext', 'Model', 'ParamDef', 'build_model', 'candidate_names',
+           'get_candidate', 'keep_pressure_friction']
 
 SCALES = ('linear', 'log', 'int')
 
@@ -183,6 +184,15 @@ PUMP_FRICTION_LEVELS = ('pump.friction.breakaway_nm', 'pump.friction.coulomb_nm'
 """The friction levels a friction factor scales (vane and pump)."""
 
 
+def keep_pressure_friction(base: PlantParams, over: Mapping[str, Any]) -> dict[str, Any]:
+    """``over`` (new pump friction levels) plus the total efficiency that keeps ``base``'s
+    pressure-dependent pump friction ``k_tp |dp|``: that friction is an effect of its own
+    (``pump_mechanical_efficiency``), which a change of the levels must not move (with the
+    mechanical efficiency held, x 6 levels would take half of it away)."""
+    k_tp = base.pressure_friction_coefficient_nm_per_pa
+    return {**over, 'pump.total_efficiency': base.with_overrides(over).total_efficiency_for(k_tp)}
+
+
 def _leakage(base: PlantParams, v: Sequence[float], ctx: CandidateContext
              ) -> tuple[dict[str, Any], int]:
     eta_m = base['pump.total_efficiency'] / base['pump.volumetric_efficiency']
@@ -204,7 +214,7 @@ def _actuator_friction(base: PlantParams, v: Sequence[float], ctx: CandidateCont
 
 def _pump_friction(base: PlantParams, v: Sequence[float], ctx: CandidateContext
                    ) -> tuple[dict[str, Any], int]:
-    return _scale(base, PUMP_FRICTION_LEVELS, v[0]), 0
+    return keep_pressure_friction(base, _scale(base, PUMP_FRICTION_LEVELS, v[0])), 0
 
 
 def _stiffness(base: PlantParams, v: Sequence[float], ctx: CandidateContext

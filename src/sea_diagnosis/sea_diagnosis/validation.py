@@ -52,7 +52,7 @@ from sea_hw_driver.core import DriverCore
 from sea_msgs_py import contract
 from sea_plant_sim.params import PlantParams, load_profile
 
-from .candidates import EFFECTS
+from .candidates import EFFECTS, keep_pressure_friction
 from .compare import SIGNALS, BenchReference, analysis_band_hz
 from .data import BenchRun, from_record, load_bag, setup_from_plan
 from .engine import (
@@ -189,6 +189,12 @@ def _draw_effect(name: str, rng: np.random.Generator, nominal: PlantParams, form
         s = _log_uniform(rng, lo, hi)
         keys = [f'{part}.friction.{k}' for k in ('breakaway_nm', 'coulomb_nm',
                                                  'viscous_nm_s_per_rad')]
+
+        def levels(over: dict[str, Any]) -> dict[str, Any]:
+            # the pump's pressure-dependent friction is another effect: kept, as the
+            # candidate keeps it
+            return keep_pressure_friction(nominal, over) if part == 'pump' else over
+
         if form:
             f = [s * _log_uniform(rng, 0.6, 1.6) for _ in range(3)]
             f[0] = max(f[0], f[1] * v[keys[1]] / v[keys[0]] * 1.05)  # breakaway >= Coulomb
@@ -196,10 +202,10 @@ def _draw_effect(name: str, rng: np.random.Generator, nominal: PlantParams, form
             over[f'{part}.friction.breakaway_velocity_rad_s'] = (
                 v[f'{part}.friction.breakaway_velocity_rad_s'] * _log_uniform(rng, 0.4, 3.0))
             geo = float(np.exp(np.mean(np.log(f))))
-            return TrueEffect(name, geo, False), over, 0, (
+            return TrueEffect(name, geo, False), levels(over), 0, (
                 f'factors {f[0]:.2f}/{f[1]:.2f}/{f[2]:.2f} (breakaway/Coulomb/viscous), other '
                 'Stribeck velocity; value = geometric mean')
-        return TrueEffect(name, s), {k: v[k] * s for k in keys}, 0, ''
+        return TrueEffect(name, s), levels({k: v[k] * s for k in keys}), 0, ''
     if name == 'spring_stiffness':
         s = rng.uniform(0.7, 0.95)
         over = {'spring.stiffness_nm_per_rad': k_cal * s}

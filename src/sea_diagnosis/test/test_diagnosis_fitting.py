@@ -3,6 +3,8 @@ candidate's no-effect value, which means 'not present'."""
 
 from __future__ import annotations
 
+import pytest
+
 from sea_diagnosis.candidates import context_from, get_candidate
 from sea_diagnosis.fitting import fit_parameters
 from sea_plant_sim.params import load_profile
@@ -63,3 +65,25 @@ def test_vane_friction_factor_keeps_the_bristle_stiffness() -> None:
     assert scaled['actuator.friction.presliding_deflection_rad'] == 1.6e-3
     off, _ = get_candidate('actuator_friction').overrides(BASE, (4.0,), CTX)
     assert BASE.with_overrides(off).kernel[K_AF_SIGMA] == 0.0
+
+
+def test_pump_friction_factor_keeps_the_pressure_dependent_friction() -> None:
+    """``pump_friction`` x 6 scales the pump's levels and leaves its pressure-dependent
+    friction ``k_tp |dp|`` (the mechanical efficiency's own effect) where it was; holding
+    the mechanical efficiency instead would have taken almost half of it away.  The
+    mechanical-efficiency candidate moves ``k_tp`` alone."""
+    from sea_diagnosis.candidates import PUMP_FRICTION_LEVELS
+
+    k_tp = BASE.pressure_friction_coefficient_nm_per_pa
+    assert k_tp > 0.0
+    over, _ = get_candidate('pump_friction').overrides(BASE, (6.0,), CTX)
+    scaled = BASE.with_overrides(over)
+    for key in PUMP_FRICTION_LEVELS:
+        assert scaled[key] == 6.0 * BASE[key]
+    assert scaled.pressure_friction_coefficient_nm_per_pa == pytest.approx(k_tp, rel=1e-9)
+    held = BASE.with_overrides({k: 6.0 * BASE[k] for k in PUMP_FRICTION_LEVELS})
+    assert held.pressure_friction_coefficient_nm_per_pa < 0.6 * k_tp
+    over, _ = get_candidate('pump_mechanical_efficiency').overrides(BASE, (0.7,), CTX)
+    lower = BASE.with_overrides(over)
+    assert lower.pressure_friction_coefficient_nm_per_pa > 2.0 * k_tp
+    assert lower.pump_friction_at_shaft == BASE.pump_friction_at_shaft

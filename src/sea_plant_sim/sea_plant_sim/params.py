@@ -578,6 +578,17 @@ class PlantParams:
         loss = v['pump.displacement_m3_per_rad'] * dp_nom * (1.0 / eta_m - 1.0)
         return max(0.0, (loss - coul - visc * w_nom) / dp_nom)
 
+    def total_efficiency_for(self, pressure_friction_nm_per_pa: float) -> float:
+        """The ``pump.total_efficiency`` that gives the pressure-dependent pump friction
+        ``k_tp`` with this plant's friction levels and volumetric efficiency: the inverse
+        of :attr:`pressure_friction_coefficient_nm_per_pa` (for ``k_tp >= 0``)."""
+        v = self._values
+        dp_nom, w_nom = v['pump.nominal_pressure_pa'], v['pump.nominal_speed_rad_s']
+        _, coul, visc, _ = self.pump_friction_at_shaft
+        loss = pressure_friction_nm_per_pa * dp_nom + coul + visc * w_nom
+        eta_m = 1.0 / (1.0 + loss / (v['pump.displacement_m3_per_rad'] * dp_nom))
+        return eta_m * v['pump.volumetric_efficiency']
+
     @property
     def pump_side_inertia_kgm2(self) -> float:
         """Motor + gearbox (times N^2) + pump rotor, at the pump shaft."""
