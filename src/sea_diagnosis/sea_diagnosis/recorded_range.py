@@ -17,8 +17,11 @@ from sea_plant_sim.params import PlantParams
 
 from .data import BenchRun
 
-__all__ = ['LEAKAGE_KEYS', 'leakage_in_range']
+__all__ = ['BAR_PA', 'LEAKAGE_KEYS', 'L_PER_MIN', 'leakage_in_range', 'leakage_text']
 
+BAR_PA = 1.0e5
+L_PER_MIN = 6.0e4
+"""L/min per m^3/s (the leak is reported in L/min)."""
 LEAKAGE_KEYS = frozenset({'pump.volumetric_efficiency', 'pump.orifice_leakage_fraction'})
 """The plant parameters of the pump's leakage laws (laminar and orifice)."""
 
@@ -49,3 +52,13 @@ def leakage_in_range(runs: Sequence[BenchRun], before: PlantParams,
             'after_m3_per_s': {k: after.pump_leakage_m3_per_s(v)
                                    for k, v in points.items()},
             'extrapolated': points['nominal'] > points['max']}
+
+
+def leakage_text(leak: dict) -> str:
+    """One line of :func:`leakage_in_range`'s figures after the fit."""
+    dp, q = leak['dp_pa'], leak['after_m3_per_s']
+    return (f'{q["rms"] * L_PER_MIN:.3g} L/min at {dp["rms"] / BAR_PA:.3g} bar (RMS of the '
+            f'runs), {q["max"] * L_PER_MIN:.3g} L/min at {dp["max"] / BAR_PA:.3g} bar '
+            f'(largest); {q["nominal"] * L_PER_MIN:.3g} L/min at the nominal '
+            f'{dp["nominal"] / BAR_PA:.3g} bar' + (' (extrapolated)' if leak['extrapolated']
+                                                   else ''))

@@ -33,6 +33,7 @@ from .compare import CHAIN, PRIMARY
 from .data import BenchRun
 from .engine import AMBIGUOUS, EXPLAINED, NO_CHANGE, NO_GAP, PARTIAL, UNEXPLAINED, Diagnosis
 from .lines import Line, run_lines
+from .recorded_range import BAR_PA, L_PER_MIN
 
 __all__ = ['write_diagnosis_report', 'diagnosis_markdown']
 
@@ -335,8 +336,8 @@ def _leakage_lines(leak: Mapping[str, Any]) -> list[str]:
     dp, before, after = leak['dp_pa'], leak['before_m3_per_s'], leak['after_m3_per_s']
     names = {'rms': 'RMS of the runs', 'max': 'largest in the runs',
              'nominal': 'nominal point' + (' (extrapolated)' if leak['extrapolated'] else '')}
-    rows = [[names[k], _f(dp[k] / 1e5, '.3g'), _f(before[k] * 6e4, '.3g'),
-             _f(after[k] * 6e4, '.3g'),
+    rows = [[names[k], _f(dp[k] / BAR_PA, '.3g'), _f(before[k] * L_PER_MIN, '.3g'),
+             _f(after[k] * L_PER_MIN, '.3g'),
              _f(after[k] / before[k], '.2f') if before[k] > 0 else '—'] for k in names]
     md = ['**The pump leakage where the runs saw it.** A leak is fitted on the pressures the '
           'runs reached; beyond them the laws part (a laminar and an orifice leak equal at '

@@ -69,7 +69,7 @@ from .other_bench import HEALTHY_DEFAULT, OtherBench, healthy_spec, steady_leaka
 from .runner import simulate
 
 __all__ = ['EXPERIMENT_SET', 'Calibration', 'Case', 'TrueEffect', 'calibrate_on_healthy',
-           'healthy_floor', 'rescore', 'rescore_markdown',
+           'healthy_floor', 'leakage_error', 'rescore', 'rescore_markdown',
            'draw_cases', 'generate_other_runs', 'generate_runs', 'other_cases', 'run_case',
            'run_other_case', 'score_case']
 

@@ -29,6 +29,7 @@ from sea_diagnosis.calibrate import calibrate
 from sea_diagnosis.data import load_bag
 from sea_diagnosis.engine import default_progress
 from sea_diagnosis.errors import DiagnosisError
+from sea_diagnosis.recorded_range import leakage_text
 from sea_msgs_py.cli import CliError, fail, parse_assignments
 from sea_msgs_py.params import ParameterError
 
@@ -90,12 +91,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if result.delay_periods:
         print(f'  set-point delay: {result.delay_periods} control period(s)')
     if result.leakage is not None:
-        dp, q = result.leakage['dp_pa'], result.leakage['after_m3_per_s']
-        print('pump leakage where the runs saw it: '
-              f'{q["rms"] * 6e4:.3g} L/min at {dp["rms"] / 1e5:.3g} bar (RMS of the runs), '
-              f'{q["max"] * 6e4:.3g} L/min at {dp["max"] / 1e5:.3g} bar (largest); '
-              f'{q["nominal"] * 6e4:.3g} L/min at the nominal {dp["nominal"] / 1e5:.3g} bar'
-              + (' (extrapolated)' if result.leakage['extrapolated'] else ''))
+        print(f'pump leakage where the runs saw it: {leakage_text(result.leakage)}')
     print(f'profile: {path}')
     return 0
 
