@@ -123,8 +123,8 @@ def test_leakage_is_reported_and_scored_where_the_runs_saw_it() -> None:
     more (the laws part beyond the runs)."""
     from types import SimpleNamespace
 
-    from sea_diagnosis.recorded_range import leakage_in_range
     from sea_diagnosis.other_bench import healthy_spec, steady_leakage_m3_per_s
+    from sea_diagnosis.recorded_range import leakage_in_range
     from sea_diagnosis.validation import leakage_error
     from sea_plant_sim.params import load_profile
 
