@@ -60,7 +60,13 @@ from scipy import optimize
 
 from sea_plant_sim.params import PROFILE_DIR, PlantParams, load_profile
 
-from .candidates import PUMP_FRICTION_LEVELS, VANE_FRICTION_LEVELS, ParamDef
+from .candidates import (
+    PUMP_FRICTION_LEVELS,
+    VANE_FRICTION_LEVELS,
+    ParamDef,
+    hysteresis_overrides,
+    spring_stiffness_overrides,
+)
 from .compare import (
     OBJECTIVE_WEIGHTS,
     BenchReference,
@@ -84,6 +90,8 @@ band, a few tens of Hz, lies far below fs / 8: the decimated residual keeps its 
 FD_STEP_U = 0.02
 """Forward-difference step of the Jacobian, in the unit coordinate."""
 MAX_DELAY_PERIODS = 4
+RELEASE_SCAN_U = (0.0, 0.125, 0.25, 0.5, 0.75)
+"""Unit coordinates a refining parameter is tried at when it is released."""
 ETA_M = 'pump.mechanical_efficiency'
 """Pseudo key: pump mechanical efficiency, eta_m = total / volumetric efficiency."""
 
@@ -157,6 +165,14 @@ def default_parameters(base: PlantParams) -> tuple[CalParam, ...]:
         CalParam(p('spring_stiffness', 'x', 0.6, 1.4, 'linear', 1.0,
                    'true spring stiffness / the model\'s'),
                  ('spring.stiffness_nm_per_rad',), 'scale'),
+        CalParam(p('spring_damping', 'N m s/rad', 0.0, 5.0, 'linear',
+                   float(base['spring.damping_nm_s_per_rad']),
+                   'spring structural damping: the load cell leads the deflection sensor'),
+                 ('spring.damping_nm_s_per_rad',)),
+        CalParam(p('spring_hysteresis', 'N m', 0.0, 1.0, 'linear',
+                   float(base['spring.hysteresis_torque_nm']),
+                   'spring Dahl hysteresis half-width z_max (0 = none)'),
+                 ('spring.hysteresis_torque_nm',)),
         CalParam(p('amplifier_gain_error', '-', 0.7, 1.3, 'linear',
                    float(base['amplifier.gain_error']),
                    'true amplifier gain / the datasheet gain'), ('amplifier.gain_error',)),
@@ -186,10 +202,13 @@ def overrides_for(base: PlantParams, params: Sequence[CalParam], values: Sequenc
         if eta_m is None:
             eta_m = float(base['pump.total_efficiency']) / eta_v0
         out['pump.total_efficiency'] = eta_m * eta_v
-    if base['spring.hysteresis_torque_nm'] > 0.0 and 'spring.stiffness_nm_per_rad' in out:
-        ratio = out['spring.stiffness_nm_per_rad'] / float(base['spring.stiffness_nm_per_rad'])
-        out['spring.hysteresis_stiffness_nm_per_rad'] = (
-            float(base['spring.hysteresis_stiffness_nm_per_rad']) * ratio)
+    # the spring as the candidates change it (one rule for the Dahl loop's stiffness)
+    k_factor = (out['spring.stiffness_nm_per_rad'] / float(base['spring.stiffness_nm_per_rad'])
+                if 'spring.stiffness_nm_per_rad' in out else 1.0)
+    if 'spring.hysteresis_torque_nm' in out:
+        out.update(hysteresis_overrides(base, out['spring.hysteresis_torque_nm'], k_factor))
+    elif 'spring.stiffness_nm_per_rad' in out:
+        out.update(spring_stiffness_overrides(base, k_factor))
     return out
 
 
@@ -507,7 +526,20 @@ def calibrate(runs: Sequence[BenchRun], model: str | Path | PlantParams = 'as_bu
         u_best = u0
         if refines.any() and not refines.all():
             u_best = solve(u_best, np.flatnonzero(~refines))
-            say(f'released: {", ".join(cp.name for cp in params if cp.refines)}')
+            # the finer law's cost is not convex in its parameter (a bristle of 0 and one
+            # of a quarter of its range can lie in different basins): start the joint fit
+            # from the best of a scan, the simpler law's optimum among the points
+            for j in np.flatnonzero(refines):
+                points = [u_best]
+                for x in RELEASE_SCAN_U:
+                    p = u_best.copy()
+                    p[j] = x
+                    points.append(p)
+                costs = [float(np.sum(r ** 2)) for r in residuals(points)]
+                u_best = points[int(np.argmin(costs))]
+                say(f'released: {params[j].name}, start '
+                    f'{params[j].pdef.from_unit(float(u_best[j])):.4g} {params[j].pdef.unit} '
+                    f'(cost {min(costs):.4g}, at the others\' optimum {costs[0]:.4g})')
         u_best = solve(u_best, np.arange(u0.size))
         a_full = jac(u_best)
     finally:

@@ -60,9 +60,10 @@ from sea_plant_sim.params import PlantParams
 from .data import BenchRun
 from .errors import DiagnosisError
 
-__all__ = ['CANDIDATES', 'PUMP_FRICTION_LEVELS', 'VANE_FRICTION_LEVELS', 'Candidate',
-           'CandidateContext', 'Model', 'ParamDef', 'build_model', 'candidate_names',
-           'get_candidate', 'keep_pressure_friction']
+__all__ = ['CANDIDATES', 'HYSTERESIS_STIFFNESS_RATIO', 'PUMP_FRICTION_LEVELS',
+           'VANE_FRICTION_LEVELS', 'Candidate', 'CandidateContext', 'Model', 'ParamDef',
+           'build_model', 'candidate_names', 'get_candidate', 'hysteresis_overrides',
+           'keep_pressure_friction', 'spring_stiffness_overrides']
 
 SCALES = ('linear', 'log', 'int')
 
@@ -182,6 +183,9 @@ VANE_FRICTION_LEVELS = ('actuator.friction.breakaway_nm', 'actuator.friction.cou
 PUMP_FRICTION_LEVELS = ('pump.friction.breakaway_nm', 'pump.friction.coulomb_nm',
                         'pump.friction.viscous_nm_s_per_rad')
 """The friction levels a friction factor scales (vane and pump)."""
+HYSTERESIS_STIFFNESS_RATIO = 4.0
+"""Dahl initial stiffness of a spring hysteresis per unit spring stiffness: the loop
+closes within a quarter of ``z_max / k`` of deflection."""
 
 
 def keep_pressure_friction(base: PlantParams, over: Mapping[str, Any]) -> dict[str, Any]:
@@ -217,14 +221,28 @@ def _pump_friction(base: PlantParams, v: Sequence[float], ctx: CandidateContext
     return keep_pressure_friction(base, _scale(base, PUMP_FRICTION_LEVELS, v[0])), 0
 
 
-def _stiffness(base: PlantParams, v: Sequence[float], ctx: CandidateContext
-               ) -> tuple[dict[str, Any], int]:
-    over: dict[str, Any] = {'spring.stiffness_nm_per_rad': base['spring.stiffness_nm_per_rad']
-                            * v[0]}
+def spring_stiffness_overrides(base: PlantParams, factor: float) -> dict[str, float]:
+    """The spring stiffness ``factor`` x the base's; a Dahl hysteresis of the base keeps
+    its loop's shape (its initial stiffness scales alike)."""
+    over = {'spring.stiffness_nm_per_rad': float(base['spring.stiffness_nm_per_rad']) * factor}
     if base['spring.hysteresis_torque_nm'] > 0.0:
         over['spring.hysteresis_stiffness_nm_per_rad'] = (
-            base['spring.hysteresis_stiffness_nm_per_rad'] * v[0])
-    return over, 0
+            float(base['spring.hysteresis_stiffness_nm_per_rad']) * factor)
+    return over
+
+
+def hysteresis_overrides(base: PlantParams, z_max_nm: float, stiffness_factor: float = 1.0
+                         ) -> dict[str, float]:
+    """A spring Dahl hysteresis of half-width ``z_max_nm`` whose initial stiffness is
+    :data:`HYSTERESIS_STIFFNESS_RATIO` x the spring's (the base's x ``stiffness_factor``)."""
+    k_nm_per_rad = float(base['spring.stiffness_nm_per_rad']) * stiffness_factor
+    return {'spring.hysteresis_torque_nm': float(z_max_nm),
+            'spring.hysteresis_stiffness_nm_per_rad': HYSTERESIS_STIFFNESS_RATIO * k_nm_per_rad}
+
+
+def _stiffness(base: PlantParams, v: Sequence[float], ctx: CandidateContext
+               ) -> tuple[dict[str, Any], int]:
+    return spring_stiffness_overrides(base, v[0]), 0
 
 
 def _softening(base: PlantParams, v: Sequence[float], ctx: CandidateContext
@@ -240,8 +258,7 @@ def _softening_bounds(ctx: CandidateContext) -> tuple[ParamDef, ...]:
 
 def _hysteresis(base: PlantParams, v: Sequence[float], ctx: CandidateContext
                 ) -> tuple[dict[str, Any], int]:
-    return {'spring.hysteresis_torque_nm': v[0],
-            'spring.hysteresis_stiffness_nm_per_rad': 4.0 * base['spring.stiffness_nm_per_rad']}, 0
+    return hysteresis_overrides(base, v[0]), 0
 
 
 def _resolution_counts(resolution_nm: float, ctx: CandidateContext) -> int:

@@ -186,3 +186,34 @@ def test_presliding_released_after_the_others_recovers_the_bristle():
     fit = cal.estimate('actuator_presliding_deflection_rad')
     assert fit.value == pytest.approx(3e-4, rel=0.2)
     assert not fit.at_bound and not fit.absent
+
+
+def test_spring_damping_and_hysteresis_recovered_with_the_candidates_loop_stiffness():
+    """A spring with 0.8 N m s/rad of damping and a 0.12 N m Dahl loop (the load cell
+    leads the deflection sensor, most at small forces): both are recovered from two
+    open-loop sines, and the fitted loop has the hysteresis candidate's initial stiffness
+    (4 k), so a later diagnosis of a hysteresis change starts from the same law."""
+    from sea_diagnosis.calibrate import overrides_for
+    from sea_diagnosis.candidates import HYSTERESIS_STIFFNESS_RATIO
+
+    base = load_profile('as_built')
+    by_name = {cp.name: cp for cp in default_parameters(base)}
+    spring = [by_name['spring_damping'], by_name['spring_hysteresis']]
+    k_nm_per_rad = float(base['spring.stiffness_nm_per_rad'])
+    bench = {'spring.damping_nm_s_per_rad': 0.8, 'spring.hysteresis_torque_nm': 0.12,
+             'spring.hysteresis_stiffness_nm_per_rad': HYSTERESIS_STIFFNESS_RATIO * k_nm_per_rad}
+    runs = generate_runs(Case('healthy', 'control', (), bench, 0, 4), nominal='as_built',
+                         plans={'small_force': build_plan('small_force_bandwidth', {
+                             'n_cycles': 6, 'settling_s': 0.0, 'n_sines': 2,
+                             'amplitude_law_nm_hz': 4.0, 'rest_s': 0.3, 'settle_s': 0.3,
+                             'law': 'pd_ff', 'kp': 0.2, 'kd_s': 0.02})})
+    cal = calibrate(runs, 'as_built', parameters=spring, jobs=1, fit_delay=False)
+    assert cal.estimate('spring_damping').value == pytest.approx(0.8, rel=0.1)
+    assert cal.estimate('spring_hysteresis').value == pytest.approx(0.12, rel=0.15)
+    assert cal.params['spring.hysteresis_stiffness_nm_per_rad'] == pytest.approx(
+        HYSTERESIS_STIFFNESS_RATIO * k_nm_per_rad)
+    # a stiffer spring carries its loop's stiffness along, by the same rule
+    over = overrides_for(base, [by_name['spring_stiffness'], by_name['spring_hysteresis']],
+                         [1.25, 0.1])
+    assert over['spring.hysteresis_stiffness_nm_per_rad'] == pytest.approx(
+        HYSTERESIS_STIFFNESS_RATIO * 1.25 * k_nm_per_rad)
