@@ -10,7 +10,8 @@ what changed since the calibration (``docs/diagnosis.md``).
 :func:`calibrate` fits the parameters of :func:`default_parameters` (friction level and
 Stribeck velocity per side, the vane friction's presliding, pump mechanical efficiency,
 laminar and turbulent leakage, air fraction and polytropic index, extra line volume (hose
-compliance), spring stiffness, amplifier gain error and current-loop bandwidth)
+compliance), spring stiffness, damping and Dahl hysteresis, amplifier gain error and
+current-loop bandwidth)
 *jointly* on every given run, after a scan of the set-point delay in whole control periods:
 
 * objective: the mean over runs of the weighted, normalised, band-limited squared
@@ -19,8 +20,9 @@ compliance), spring stiffness, amplifier gain error and current-loop bandwidth)
   ``trf``) in each parameter's unit coordinate (linear or logarithmic), with a
   forward-difference Jacobian computed in parallel over runs and columns; a parameter
   that refines another's law (``CalParam.refines``: the vane presliding) is released
-  only from the optimum of the others, so the finer law never ends worse on the fitted
-  runs than the simpler one;
+  only from the optimum of the others, from the best point of a scan of its range
+  (:data:`RELEASE_SCAN_U`, the others' optimum among them), so the finer law never ends
+  worse on the fitted runs than the simpler one;
 * uncertainty: with ``-2 ln L = sum_b n_b ln J_b`` (``n_b`` effective samples of run
   ``b``'s fitted residual, :func:`.compare.effective_samples`), the Gauss-Newton
   covariance ``C_u = (sum_b n_b / J_b  A_b^T A_b)^-1`` (``A_b`` the Jacobian of run

@@ -52,6 +52,7 @@ from sea_hw_driver.core import DriverCore
 from sea_msgs_py import contract
 from sea_plant_sim.params import PlantParams, load_profile
 
+from .calibrate import calibrate
 from .candidates import EFFECTS, keep_pressure_friction
 from .compare import SIGNALS, BenchReference, analysis_band_hz
 from .data import BenchRun, from_record, load_bag, setup_from_plan
@@ -1016,15 +1017,15 @@ def write_profile(params: PlantParams, path: str | Path, base: str = NOMINAL,
     return path
 
 
-CALIBRATION_METHODS = ('auto', 'calibrate', 'diagnose', 'none')
+CALIBRATION_METHODS = ('calibrate', 'diagnose', 'none')
 """``calibrate``: :func:`sea_diagnosis.calibrate.calibrate` (the joint grey-box fit);
-``diagnose``: the interim stand-in, the healthy runs diagnosed against the nominal model
-with its selected terms folded in; ``none``: the nominal model; ``auto``: ``calibrate``
-when the package has it, else ``diagnose``."""
+``diagnose``: the stand-in of before the calibration, kept for comparison: the healthy runs
+diagnosed against the nominal model with its selected terms folded in; ``none``: the
+nominal model."""
 
 
 def calibrate_on_healthy(*, nominal: str = NOMINAL, bag_dir: str | Path | None = None,
-                         out_dir: str | Path | None = None, method: str = 'auto',
+                         out_dir: str | Path | None = None, method: str = 'calibrate',
                          jobs: int = 2, plans: Mapping[str, ExperimentPlan] | None = None,
                          progress: Callable[[str], None] | None = None,
                          variant: str = HEALTHY_DEFAULT) -> Calibration:
@@ -1050,22 +1051,11 @@ def calibrate_on_healthy(*, nominal: str = NOMINAL, bag_dir: str | Path | None =
 
         write_diagnosis_report(dg, runs, Path(out_dir) / 'healthy_vs_nominal')
     gap_nominal = _held_gap(dg, after=False)
-    cal_mod = None
-    if method in ('auto', 'calibrate'):
-        try:
-            from . import calibrate as cal_mod  # noqa: PLC0415  (lands with the calibration)
-        except ImportError:
-            cal_mod = None
-        if cal_mod is None or not hasattr(cal_mod, 'calibrate'):
-            if method == 'calibrate':
-                raise ValueError('calibration method calibrate: sea_diagnosis.calibrate '
-                                 'is not installed')
-            cal_mod = None
-    if cal_mod is not None:
+    if method == 'calibrate':
         # fitted on the training runs only: the held-out runs judge the calibration
-        calibrated = cal_mod.calibrate([r for r in runs if r.label in train], nominal,
-                                       jobs=jobs, progress=progress,
-                                       held_out=[r for r in runs if r.label not in train])
+        calibrated = calibrate([r for r in runs if r.label in train], nominal, jobs=jobs,
+                               progress=progress,
+                               held_out=[r for r in runs if r.label not in train])
         if out_dir is not None:
             calibrated.write(Path(out_dir) / 'calibrated.yaml')
         model = calibrated.params
@@ -1073,19 +1063,19 @@ def calibrate_on_healthy(*, nominal: str = NOMINAL, bag_dir: str | Path | None =
                f'{HEALTHY_SEED})')
         terms: tuple[str, ...] = tuple(
             f'{e.name} at bound' for e in calibrated.estimates if e.at_bound)
-    elif method == 'none':
-        model, how, terms = nominal, f'none: diagnosed against {nominal}', ()
-    else:
-        model = model_from_diagnosis(dg, nominal)
-        terms = tuple(f'{t["name"]} {t["estimate_text"]}' for t in dg.selected)
-        how = (f'interim: the healthy runs (seed {HEALTHY_SEED}) diagnosed against {nominal}, '
-               'selected terms folded in' + (f' ({"; ".join(terms)})' if terms else
-                                             ' (none selected)'))
-    if out_dir is not None and isinstance(model, PlantParams) and cal_mod is None:
-        write_profile(model, Path(out_dir) / 'calibrated.yaml', nominal, how)
-    if cal_mod is not None:
         floor, training_floor = calibrated.floor, calibrated.training_floor
-    else:  # the same measurements calibrate makes, on the held-out and the fitted runs
+    else:
+        if method == 'none':
+            model, how, terms = load_profile(nominal), f'none: diagnosed against {nominal}', ()
+        else:
+            model = model_from_diagnosis(dg, nominal)
+            terms = tuple(f'{t["name"]} {t["estimate_text"]}' for t in dg.selected)
+            how = (f'interim: the healthy runs (seed {HEALTHY_SEED}) diagnosed against '
+                   f'{nominal}, selected terms folded in' + (
+                       f' ({"; ".join(terms)})' if terms else ' (none selected)'))
+        if out_dir is not None:
+            write_profile(model, Path(out_dir) / 'calibrated.yaml', nominal, how)
+        # the same measurements calibrate makes, on the held-out and the fitted runs
         floor = measure_floor([r for r in runs if r.label not in train], model,
                               f_c_hz=analysis_band_hz(runs), provenance={'how': how})
         training_floor = measure_floor([r for r in runs if r.label in train], model,

@@ -9,10 +9,10 @@ bags/healthy_sf* bags/healthy_ms* --model as_built --out calibrated.yaml``
 
 Fits a broad grey-box parameter set (friction level and Stribeck velocity per side,
 pump mechanical efficiency, laminar and turbulent leakage, air fraction and polytropic
-index, hose compliance, spring stiffness, amplifier gain error and current-loop
-bandwidth, set-point delay) jointly on the reference bags, and writes a plant profile
-YAML with the fitted values, their uncertainties, the gap left and the provenance
-(bags, date, software version), and the *floor*: the gap the calibrated model leaves on
+index, hose compliance, spring stiffness, damping and hysteresis, amplifier gain error
+and current-loop bandwidth, set-point delay) jointly on the reference bags, and writes a
+plant profile YAML with the fitted values, their uncertainties, the gap left and the
+provenance (bags, date, software version), and the *floor*: the gap the calibrated model leaves on
 the ``--held-out`` healthy bags (not fitted; without them: on the fitted bags,
 flagged in-sample), per run and signal, which ``diagnose`` judges the change since the
 calibration against.  The profile is usable as ``--model`` by ``diagnose``

@@ -82,9 +82,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--bench', choices=('exact', 'other'), default='exact',
                         help='exact: the model plus the drawn change; other: the independent '
                              'emulator, calibrated on its healthy runs first')
-    parser.add_argument('--calibration', choices=CALIBRATION_METHODS, default='auto',
-                        help='how the other bench is calibrated (default auto: calibrate when '
-                             'installed, else the healthy runs diagnosed and folded in)')
+    parser.add_argument('--calibration', choices=CALIBRATION_METHODS, default='calibrate',
+                        help='how the other bench is calibrated (default calibrate: the joint '
+                             'fit; diagnose: the healthy runs diagnosed and folded in; none)')
     parser.add_argument('--healthy-bench', choices=tuple(HEALTHY_VARIANTS), default=None,
                         help=f'other bench: its healthy state (default {HEALTHY_DEFAULT}; '
                              'b, c: other labs\', other friction, leakage, air and spring '
