@@ -145,6 +145,10 @@ def default_parameters(base: PlantParams) -> tuple[CalParam, ...]:
         CalParam(p('pump_friction', 'x', 0.1, 30.0, 'log', 1.0,
                    'factor on the pump breakaway, Coulomb and viscous friction'),
                  PUMP_FRICTION_LEVELS, 'scale'),
+        CalParam(p('pump_stribeck_velocity', 'x', 0.1, 10.0, 'log', 1.0,
+                   'factor on the pump Stribeck (breakaway) velocity: the width of the '
+                   'breakaway hump'),
+                 ('pump.friction.breakaway_velocity_rad_s',), 'scale'),
         CalParam(p('pump_mechanical_efficiency', '-', 0.30, 1.0, 'linear', eta_m,
                    'pump mechanical efficiency at the nominal point (pressure-dependent '
                    'friction k_tp |dp|)'), (ETA_M,)),

@@ -20,10 +20,14 @@ BENCH = {'amplifier.gain_error': 0.85, 'fluid.air_fraction': 0.02}
 
 
 def _healthy(seed: int, label: str = 'open_loop'):
+    return _healthy_of(BENCH, seed, label)
+
+
+def _healthy_of(bench: dict, seed: int, label: str = 'open_loop'):
     plans = {label: build_plan('open_loop_sines', {
         'n_sines': 2, 'sine_duration_s': 1.5, 'rest_s': 0.3, 'settle_s': 0.3,
         'amplitude_law_nm_hz': 2.0})}
-    return generate_runs(Case('healthy', 'control', (), BENCH, 0, seed), nominal='as_built',
+    return generate_runs(Case('healthy', 'control', (), bench, 0, seed), nominal='as_built',
                          plans=plans)
 
 
@@ -217,3 +221,21 @@ def test_spring_damping_and_hysteresis_recovered_with_the_candidates_loop_stiffn
                          [1.25, 0.1])
     assert over['spring.hysteresis_stiffness_nm_per_rad'] == pytest.approx(
         HYSTERESIS_STIFFNESS_RATIO * 1.25 * k_nm_per_rad)
+
+
+def test_pump_stribeck_velocity_recovered_beside_the_pump_friction_level():
+    """A pump whose breakaway hump is 2.5 x wider and whose friction is 1.5 x higher:
+    the level and the width, fitted together, are both recovered (the calibration has a
+    Stribeck velocity per side)."""
+    base = load_profile('as_built')
+    by_name = {cp.name: cp for cp in default_parameters(base)}
+    pump = [by_name['pump_friction'], by_name['pump_stribeck_velocity']]
+    keys = ('pump.friction.breakaway_nm', 'pump.friction.coulomb_nm',
+            'pump.friction.viscous_nm_s_per_rad')
+    bench = {k: 1.5 * float(base[k]) for k in keys} | {
+        'pump.friction.breakaway_velocity_rad_s':
+            2.5 * float(base['pump.friction.breakaway_velocity_rad_s'])}
+    runs = _healthy_of(bench, 4)
+    cal = calibrate(runs, 'as_built', parameters=pump, jobs=1, fit_delay=False)
+    assert cal.estimate('pump_friction').value == pytest.approx(1.5, rel=0.1)
+    assert cal.estimate('pump_stribeck_velocity').value == pytest.approx(2.5, rel=0.15)
