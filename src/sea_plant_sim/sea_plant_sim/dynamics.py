@@ -294,10 +294,16 @@ def rhs(x: np.ndarray, u: np.ndarray, k: np.ndarray, f: np.ndarray, jm: np.ndarr
     k_s = k[K_KS]
     t_el = k_s * defl * (1.0 - k[K_SOFT] * adefl)
     k_tan = k_s * (1.0 - 2.0 * k[K_SOFT] * adefl)
-    if k[K_BACKLASH] > 0.0 and defl == 0.0:
-        k_tan = 0.0  # inside the play: no elastic torque, no elastic stiffness
     c_s = k[K_CS]
-    t_spring = t_el + z + c_s * rate
+    engaged = 1.0
+    if k[K_BACKLASH] > 0.0 and defl == 0.0:
+        # inside the play the spring is not loaded: it does not deform, so it carries no
+        # elastic, hysteresis or damping torque, and its hysteresis state holds
+        k_tan = 0.0
+        c_s = 0.0
+        rate = 0.0
+        engaged = 0.0
+    t_spring = t_el + engaged * z + c_s * rate
     hump, dhump, th_v = stribeck_split(wv, k[K_AF_A], k[K_AF_WST], k[K_AF_WC])
     sigma_v = k[K_AF_SIGMA]
     if sigma_v > 0.0:
@@ -365,7 +371,7 @@ def rhs(x: np.ndarray, u: np.ndarray, k: np.ndarray, f: np.ndarray, jm: np.ndarr
         jm[X_WV, X_THO] = k_tan / jv
         jm[X_WV, X_WV] = (-c_s - slope_v + dstop_w) / jv
         jm[X_WV, X_WO] = c_s / jv
-        jm[X_WV, X_Z] = -1.0 / jv
+        jm[X_WV, X_Z] = -engaged / jv
 
     # ---- output: load cell (fixed) or free pendulum; gravity, knee, external, GRF
     mode_fixed = k[K_MODE_FIXED]
@@ -385,7 +391,7 @@ def rhs(x: np.ndarray, u: np.ndarray, k: np.ndarray, f: np.ndarray, jm: np.ndarr
                            - l_grf * (sin_o * u[U_FH] + cos_o * u[U_FV])) / jo
         jm[X_WO, X_WV] = c_s / jo
         jm[X_WO, X_WO] = (-c_s - damp_o) / jo
-        jm[X_WO, X_Z] = 1.0 / jo
+        jm[X_WO, X_Z] = engaged / jo
 
     # ---- Dahl hysteresis of the printed spring: dz/dt = sigma (rate - |rate| z / z_max)
     sigma = k[K_HYS_SIGMA]
@@ -393,8 +399,8 @@ def rhs(x: np.ndarray, u: np.ndarray, k: np.ndarray, f: np.ndarray, jm: np.ndarr
     if sigma > 0.0 and z_max > 0.0:
         f[X_Z], dz_dr, dz_dz = dahl(rate, z, sigma, z_max)
         if want_jac:
-            jm[X_Z, X_WV] = dz_dr
-            jm[X_Z, X_WO] = -dz_dr
+            jm[X_Z, X_WV] = engaged * dz_dr
+            jm[X_Z, X_WO] = -engaged * dz_dr
             jm[X_Z, X_Z] = dz_dz
     else:
         f[X_Z] = 0.0
@@ -574,6 +580,8 @@ def initial_state(k: np.ndarray, x: np.ndarray) -> None:
 def spring_torque(x: np.ndarray, k: np.ndarray) -> float:
     """Torque transmitted by the spring (elastic + hysteresis + damping), N m."""
     defl = _engaged(x[X_THV] - x[X_THO], k[K_BACKLASH])
+    if k[K_BACKLASH] > 0.0 and defl == 0.0:
+        return 0.0  # inside the play the spring is not loaded
     return (k[K_KS] * defl * (1.0 - k[K_SOFT] * abs(defl)) + x[X_Z]
             + k[K_CS] * (x[X_WV] - x[X_WO]))
 

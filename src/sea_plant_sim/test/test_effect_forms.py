@@ -20,6 +20,7 @@ from sea_plant_sim.dynamics import (
     X_WV,
     X_YA,
     X_YB,
+    X_Z,
     X_ZV,
     amplifier_command,
     initial_state,
@@ -122,6 +123,36 @@ def test_backlash_is_a_dead_zone_of_the_spring() -> None:
         x[X_THV] = defl
         expect = k_s * (defl - math.copysign(play / 2, defl))
         assert spring_torque(x, p.kernel) == pytest.approx(expect, rel=1e-12)
+
+
+def test_inside_the_play_the_spring_carries_no_damping_or_hysteresis_and_its_loop_holds(
+) -> None:
+    """A coupling with play in front of a damped spring with a Dahl loop: inside the
+    play the spring is not loaded, so it does not deform: no elastic, damping or
+    hysteresis torque reaches the output, and the loop's state holds; once engaged all
+    three act, k (|d| - play/2) + z + c rate."""
+    play = 0.02
+    p = load_profile('as_built', {'spring.backlash_rad': play,
+                                  'spring.damping_nm_s_per_rad': 0.8,
+                                  'spring.hysteresis_torque_nm': 0.1,
+                                  'spring.hysteresis_stiffness_nm_per_rad': 640.0})
+    k = p.kernel
+    x = np.zeros(NX)
+    initial_state(k, x)
+    x[X_Z] = 0.05
+    x[X_WV] = 0.3
+    u = np.zeros(NU)
+    f = np.zeros(NX)
+    for defl, inside in ((0.004, True), (-0.0099, True), (0.03, False)):
+        x[X_THV] = defl
+        rhs(x, u, k, f, np.zeros((NX, NX)), False)
+        if inside:
+            assert spring_torque(x, k) == 0.0
+            assert f[X_Z] == 0.0
+        else:
+            elastic = p['spring.stiffness_nm_per_rad'] * (defl - play / 2)
+            assert spring_torque(x, k) == pytest.approx(elastic + 0.05 + 0.8 * 0.3, rel=1e-12)
+            assert f[X_Z] != 0.0
 
 
 def test_deadband_sensor_reads_zero_inside_and_offset_outside() -> None:
@@ -264,9 +295,12 @@ def test_all_off_kernel_is_unchanged_by_the_new_entries() -> None:
 @pytest.mark.parametrize('defl', [0.03, -0.002])
 def test_jacobian_with_backlash_and_orifice_matches_finite_differences(defl: float) -> None:
     p = load_profile('as_built', {'pump.orifice_leakage_fraction': 0.2,
-                                  'spring.backlash_rad': 0.01})
+                                  'spring.backlash_rad': 0.01,
+                                  'spring.hysteresis_torque_nm': 0.1,
+                                  'spring.hysteresis_stiffness_nm_per_rad': 640.0})
     k = p.kernel
     x = _state(p, 12 * BAR, 6 * BAR)
+    x[X_Z] = 0.03
     x[X_WP] = 3.0
     x[X_THV] = defl
     x[X_THO] = 0.001
@@ -278,7 +312,8 @@ def test_jacobian_with_backlash_and_orifice_matches_finite_differences(defl: flo
     f0 = np.zeros(NX)
     jm = np.zeros((NX, NX))
     rhs(x, u, k, f0, jm, True)
-    for col in (X_YA, X_YB, X_THV, X_THO):
+    # the vane's own row holds its friction's secant in the X_WV column, by design
+    for col in (X_YA, X_YB, X_THV, X_THO, X_WV, X_WO, X_Z):
         h = 1e-7 * max(1.0, abs(x[col]))
         xp = x.copy()
         xp[col] += h
@@ -289,7 +324,9 @@ def test_jacobian_with_backlash_and_orifice_matches_finite_differences(defl: flo
         rhs(xp, u, k, fp, np.zeros((NX, NX)), False)
         rhs(xm, u, k, fm, np.zeros((NX, NX)), False)
         fd = (fp - fm) / (2 * h)
-        for row in (X_YA, X_YB, X_WV, X_WO):
+        for row in (X_YA, X_YB, X_WV, X_WO, X_Z):
+            if (row, col) == (X_WV, X_WV):
+                continue
             assert jm[row, col] == pytest.approx(fd[row], rel=1e-4, abs=1e-6 * (
                 1.0 + abs(fd[row])))
 
