@@ -27,7 +27,9 @@ Run (documented in ``docs/diagnosis-validation.md``)::
 Scores: top-1 identification (the first term selected is the drawn effect), all true
 effects of a combination in the selected set, parameter error of the true effect,
 held-out gap reduction once the true effect is fitted, false claims on controls (any
-term selected) and on out-of-library cases (verdict ``explained``).
+term selected) and on out-of-library cases (verdict ``explained``), false terms in effect
+cases (a selected term that is not a true effect, unless the diagnosis reports it in an
+ambiguity set together with a true effect: ``ambiguous_terms``).
 """
 
 from __future__ import annotations
@@ -499,8 +501,14 @@ def score_case(case: Case, dg: Diagnosis, period_ms: float = 1.0) -> dict[str, A
     out['top1_correct'] = bool(selected) and selected[0] in true_names
     out['all_true_selected'] = all(any(n in selected for n in e.names) for e in case.effects)
     out['extra_terms'] = [s for s in selected if s not in true_names]
-    out['false_terms'] = out['extra_terms']
     out['ambiguity'] = _ambiguity(dg)
+    # a term the diagnosis reports in an ambiguity set with a true effect is not claimed:
+    # it says the runs cannot tell them apart (and which experiment would); top-1 stays a
+    # miss
+    out['ambiguous_terms'] = [s for s in out['extra_terms'] if any(
+        isinstance(a, dict) and a.get('term') == s and true_names & set(a.get('members', ()))
+        for a in out['ambiguity'])]
+    out['false_terms'] = [s for s in out['extra_terms'] if s not in out['ambiguous_terms']]
     errors = {e.candidate: _param_error(e, _fit_value(dg, e.candidate), period_ms)
               for e in case.effects}
     out['param_error'] = errors

@@ -10,10 +10,12 @@ from sea_bag.record_bag import from_bag
 from sea_diagnosis.compare import analysis_band_hz
 from sea_diagnosis.validation import (
     Case,
+    TrueEffect,
     bench_change,
     generate_other_runs,
     healthy_and_repeat,
     other_cases,
+    score_case,
 )
 from sea_experiments.experiments import build_plan
 
@@ -159,3 +161,32 @@ def test_leakage_is_reported_and_scored_where_the_runs_saw_it() -> None:
     healthy_q = steady_leakage_m3_per_s(healthy_spec(), rms)
     assert leakage_error(case, unchanged) == pytest.approx(
         base_q / (4.0 * healthy_q) - 1.0, rel=0.02)
+
+
+def test_a_term_reported_ambiguous_with_the_true_effect_is_no_false_claim() -> None:
+    """A 5 ms delay diagnosed as 'current-loop lag, ambiguous with the delay': the runs
+    cannot tell the two apart and the diagnosis says so (issue: report the set, do not
+    name one), so the lag is an ambiguous term, not a false one, while top-1 stays a miss;
+    a lag named with no such set is a false term."""
+    from types import SimpleNamespace
+
+    case = Case('o_delay_5ms', 'single', (TrueEffect('transport_delay', 5.0, False),), {},
+                5, 3, 'delay', 'other')
+    lag = {'name': 'current_loop_lag', 'values': [40.0], 'estimates': [{'at_bound': False}]}
+
+    def diagnosis(ambiguity):
+        return SimpleNamespace(
+            selected=[lag], selected_names=lambda: ['current_loop_lag'], ranking=[],
+            gap_before={'held_out': {'overall_excess_nrmse': 0.09}},
+            gap_after={'held_out': {'overall_excess_nrmse': 0.05}},
+            options={'gap_tol': 0.03}, ambiguity=ambiguity, verdict='ambiguous')
+
+    tied = score_case(case, diagnosis([{'term': 'current_loop_lag',
+                                        'members': ['current_loop_lag', 'transport_delay']}]))
+    assert not tied['top1_correct']
+    assert tied['ambiguous_terms'] == ['current_loop_lag'] and tied['false_terms'] == []
+    alone = score_case(case, diagnosis([]))
+    assert alone['false_terms'] == ['current_loop_lag'] and alone['ambiguous_terms'] == []
+    other = score_case(case, diagnosis([{'term': 'current_loop_lag',
+                                         'members': ['current_loop_lag', 'amplifier_gain']}]))
+    assert other['false_terms'] == ['current_loop_lag']
