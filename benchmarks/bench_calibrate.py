@@ -7,7 +7,7 @@ force, multisine; 50 s of data), written as bags and read back.
 
 Timed:
 
-1. ``calibrate`` on the four healthy bags against ``as_built`` (13 parameters jointly,
+1. ``calibrate`` on the four healthy bags against ``as_built`` (16 parameters jointly,
    delay scan, two workers): budget 300 s;
 2. ``diagnose`` of two bags of "today" (the healthy bench plus 3 % air instead of 1 %:
    the open-loop run for training, the small-force run held out) against the calibrated
@@ -15,11 +15,14 @@ Timed:
 
 The last line is the headline: budgets / measured for both.
 
-Measured 2026-12-25 (2 cores, load average 1.5, nothing else running; 13 parameters with
-the vane presliding, released after the others): calibration 30 s and 35 s, diagnosis 8 s
-and 7 s; explained by entrained_air (held-out gap 0.148 -> 0.002, floor 0.001 +- 0.005, the
-tolerance at its resolution; before that resolution the same run read *partially
-explained*, 0.002 above a tolerance that rounded to 0).  Earlier (12 parameters, load
+Measured 2026-12-25 10:21 UTC (2 cores, nothing else running; 16 parameters, the spring's
+damping and hysteresis and the pump's Stribeck velocity among them): calibration 44 s,
+diagnosis 8 s; explained by entrained_air (held-out gap 0.147 -> 0.002).  Earlier that
+day (13 parameters with the vane presliding, released after the others, load average
+1.5): calibration 30 s and 35 s, diagnosis 8 s and 7 s; explained by entrained_air
+(held-out gap 0.148 -> 0.002, floor 0.001 +- 0.005, the tolerance at its resolution;
+before that resolution the same run read *partially explained*, 0.002 above a tolerance
+that rounded to 0).  Earlier (12 parameters, load
 average 6-9 from other jobs): calibration 118 s and 84 s, diagnosis 44 s and 23 s (161 s
 before the candidate screening, at load ~20).
 

@@ -506,8 +506,8 @@ class _Context:
         ``gap_tol``; against a floor ``F ± tol`` with today's held-out gap ``before``
         (``B``), the change that lifts ``B`` above ``F + tol`` when it adds in quadrature
         (orthogonal to the residual already there, the usual case),
-        ``sqrt((F + tol)^2 - B^2)``, when that is larger: 0.040 at ``B = F`` on the
-        other bench's 0.056 ± 0.013.
+        ``sqrt((F + tol)^2 - B^2)``, when that is larger: 0.030 at ``B = F`` on the
+        other bench a's 0.046 ± 0.009.
         """
         if self.held_floor is None or before is None:
             return self.options.gap_tol

@@ -21,7 +21,7 @@ every found effect "partially explained".  The floor is that residual, measured 
 runs.  Today's held-out gap is the mean over its held-out runs of the overall excess
 NRMSE; the floor it is held against is the mean over the healthy runs *of the same
 experiments* (the figures differ a lot between experiments: on the other-form bench
-0.099 for the small-force run and 0.012 for the multisine, so the spread *between*
+0.083 for the small-force run and 0.010 for the multisine, so the spread *between*
 experiments says nothing about a repeat).  The scatter of one experiment's figure:
 
 * between healthy repeats of that experiment, when the floor has several (their sample
@@ -35,8 +35,8 @@ two means over ``K`` experiments has the standard deviation
 ``sigma = sqrt(sum_k s_k^2 (1 + 1 / m_k)) / K``, and ``tolerance = 2 sigma`` (a healthy
 repeat lies within it about 95 % of the time when the scatter is normal), and never less
 than :data:`RESOLUTION` (0.005).  Today's gap is "at the floor" when it is at most
-``floor + tolerance``.  On the other-form bench: floor
-0.056, tolerance 0.013.
+``floor + tolerance``.  On the other-form bench a: floor
+0.046, tolerance 0.009.
 """
 
 from __future__ import annotations
