@@ -27,8 +27,10 @@ current-loop bandwidth)
   ``b``'s fitted residual, :func:`.compare.effective_samples`), the Gauss-Newton
   covariance ``C_u = (sum_b n_b / J_b  A_b^T A_b)^-1`` (``A_b`` the Jacobian of run
   ``b``'s residual), one sigma mapped back to the parameter's unit (an interval,
-  asymmetric on a log scale); a parameter the runs do not determine (singular
-  direction) gets no interval and is reported as such;
+  asymmetric on a log scale); singular directions are judged on the matrix in
+  correlation form (:func:`gauss_newton_covariance`), and the free parameters'
+  covariance is conditional on those held at a bound; a parameter the runs do not
+  determine (singular direction) gets no interval and is reported as such;
 * a value on a bound is flagged ``at_bound``: the true value may lie beyond it; except
   a value on a lower bound of 0, the physical "off" of an additive effect (orifice
   leakage 0): reported as ``not present (0)`` (``absent``), a finding, not a clipped fit.
@@ -84,7 +86,8 @@ from .floor import FLOOR_KEY, TRAINING_FLOOR_KEY, Floor, measure_floor
 from .recorded_range import LEAKAGE_KEYS, leakage_in_range
 from .runner import simulate
 
-__all__ = ['CalEstimate', 'CalParam', 'CalibratedProfile', 'calibrate', 'default_parameters']
+__all__ = ['CalEstimate', 'CalParam', 'CalibratedProfile', 'calibrate', 'default_parameters',
+           'gauss_newton_covariance']
 
 DECIMATE = 4
 """Every 4th band-limited residual sample enters the least-squares vector (the analysis
@@ -612,26 +615,64 @@ def _estimates(ctx: _Ctx, u: np.ndarray, a_full: np.ndarray,
         start += sizes[i]
         cost = max(float(np.sum(r ** 2)), 1e-30)
         info += ctx.n_eff(i, sig) / cost * (a.T @ a)
-    # determined directions only: eigenvalues above 1e-9 of the largest
-    w, v = np.linalg.eigh(info)
-    keep = w > 1e-9 * max(float(np.max(w)), 1e-300)
-    cov = (v[:, keep] / w[keep]) @ v[:, keep].T
-    undetermined = np.abs(v[:, ~keep]).max(axis=1) > 0.3 if np.any(~keep) else np.zeros(
-        u.size, bool)
     out = []
+    flags = []
     for j, cp in enumerate(ctx.params):
         d = cp.pdef
-        val = d.from_unit(u[j])
         absent = d.lower == 0.0 and u[j] <= 1e-3
         at_bound = not absent and (u[j] <= 1e-3 or u[j] >= 1.0 - 1e-3)
+        flags.append((absent, at_bound))
+    cov, undetermined = gauss_newton_covariance(
+        info, held=np.array([a or b for a, b in flags], dtype=bool))
+    for j, cp in enumerate(ctx.params):
+        d = cp.pdef
+        absent, at_bound = flags[j]
         s = math.sqrt(max(cov[j, j], 0.0))
         if undetermined[j] or s >= 1.0:
             lo = hi = None
         else:
             lo, hi = _from_unit_open(d, u[j] - s), _from_unit_open(d, u[j] + s)
-        out.append(CalEstimate(d.name, d.unit, float(val), lo, hi, bool(at_bound),
-                               absent=bool(absent), lower=d.lower, upper=d.upper))
+        out.append(CalEstimate(d.name, d.unit, float(d.from_unit(u[j])), lo, hi,
+                               bool(at_bound), absent=bool(absent), lower=d.lower,
+                               upper=d.upper))
     return out
+
+
+def gauss_newton_covariance(info: np.ndarray, held: np.ndarray | None = None,
+                            rcond: float = 1e-9) -> tuple[np.ndarray, np.ndarray]:
+    """Covariance from an information matrix, and which parameters it does not determine.
+
+    Scale-free: the matrix is taken in correlation form (each parameter by the square root
+    of its own information) before its small eigenvalues are dropped, so a parameter whose
+    residual moves enormously (a stiff bristle switched on by the difference step) cannot
+    make every other direction look singular.  A direction is dropped when its eigenvalue
+    is below ``rcond`` of the largest; a parameter with a share above 0.3 in a dropped
+    direction, or with no information at all, is undetermined.
+
+    ``held``: parameters on a bound (an active constraint).  The others' covariance is
+    conditional on them (their rows and columns left out); a held parameter gets its own
+    conditional variance ``1 / I_jj``.
+    """
+    n = info.shape[0]
+    held = np.zeros(n, bool) if held is None else np.asarray(held, bool)
+    cov = np.zeros((n, n))
+    diag = np.diag(info).astype(float)
+    with np.errstate(divide='ignore'):
+        cond = np.where(diag > 0.0, 1.0 / np.where(diag > 0.0, diag, 1.0), np.inf)
+    undetermined = ~(diag > 0.0) | ~np.isfinite(diag)
+    free = np.flatnonzero(~held & ~undetermined)
+    if free.size:
+        scale = 1.0 / np.sqrt(diag[free])
+        corr = info[np.ix_(free, free)] * np.outer(scale, scale)
+        w, v = np.linalg.eigh(0.5 * (corr + corr.T))
+        keep = w > rcond * max(float(np.max(w)), 1e-300)
+        inv = (v[:, keep] / w[keep]) @ v[:, keep].T
+        cov[np.ix_(free, free)] = inv * np.outer(scale, scale)
+        if np.any(~keep):
+            undetermined[free] |= np.abs(v[:, ~keep]).max(axis=1) > 0.3
+    for j in np.flatnonzero(held & ~undetermined):
+        cov[j, j] = cond[j]
+    return cov, undetermined
 
 
 def _from_unit_open(d: ParamDef, u: float) -> float:

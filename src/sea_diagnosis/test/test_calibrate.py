@@ -6,9 +6,15 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
-from sea_diagnosis.calibrate import CalParam, calibrate, default_parameters
+from sea_diagnosis.calibrate import (
+    CalParam,
+    calibrate,
+    default_parameters,
+    gauss_newton_covariance,
+)
 from sea_diagnosis.candidates import ParamDef
 from sea_diagnosis.engine import NO_CHANGE, NO_GAP, DiagnosisOptions, diagnose
 from sea_diagnosis.floor import TRAINING_FLOOR_KEY, floor_of_profile, measure_floor
@@ -77,6 +83,31 @@ def test_value_on_a_bound_is_flagged(runs):
     assert e.at_bound and e.value == pytest.approx(0.95, abs=1e-3)
     assert 'AT BOUND' in e.text()
     assert 'amplifier_gain_error' in cal.calibration_section()['at_bound']
+
+
+def test_covariance_is_scale_free_and_conditional_on_a_held_parameter():
+    """A parameter whose residual moves 1e20 times more than the others' (a stiff bristle
+    switched on by the difference step) leaves the others' covariance the exact inverse
+    of their block; before, its eigenvalue made every other direction look singular.  A
+    parameter held at a bound is left out of the others' covariance, with its own
+    conditional variance 1 / I_jj."""
+    rng = np.random.default_rng(1)
+    a = rng.normal(size=(50, 3))
+    a[:, 1] += 0.8 * a[:, 0]  # correlated, well determined
+    a[:, 2] *= 1e10
+    info = a.T @ a
+    cov, undetermined = gauss_newton_covariance(info)
+    assert not undetermined.any()
+    np.testing.assert_allclose(cov, np.linalg.inv(info), rtol=1e-6, atol=0.0)
+    held = np.array([False, False, True])
+    cov, undetermined = gauss_newton_covariance(info, held=held)
+    assert not undetermined.any()
+    np.testing.assert_allclose(cov[:2, :2], np.linalg.inv(info[:2, :2]), rtol=1e-9)
+    assert cov[2, 2] == pytest.approx(1.0 / info[2, 2]) and cov[0, 2] == 0.0
+    # a truly singular pair (two equal columns) and a parameter with no information
+    b = np.column_stack([a[:, 0], a[:, 0], np.zeros(50)])
+    cov, undetermined = gauss_newton_covariance(b.T @ b)
+    assert undetermined.tolist() == [True, True, True]
 
 
 def test_orifice_leakage_of_zero_is_not_present_not_at_bound(runs):
