@@ -887,10 +887,17 @@ def diagnose(runs: Sequence[BenchRun], model: str | Path | PlantParams, *,
     if floor is not None:
         held_exps = [runs[i].experiment for i in held]
         f_val, f_tol = floor.judge(held_exps)
+        alike = sorted(set(held_exps) & set(floor.experiments()))
         floor_info = {**floor.to_dict(), 'excess_nrmse_all_runs': floor.excess_nrmse,
                       'excess_nrmse': f_val, 'tolerance': f_tol,
-                      'judged_experiments': sorted(set(held_exps) & set(floor.experiments()))
-                      or sorted(floor.experiments())}
+                      'judged_experiments': alike or sorted(floor.experiments())}
+        if not alike:
+            # the floor differs several-fold between experiments: a mean over others is a
+            # rough stand-in, and the report says so
+            floor_info['other_experiments'] = sorted(set(held_exps))
+            say(f'the floor has no healthy run of {", ".join(sorted(set(held_exps)))}: judged '
+                f'against its mean over {", ".join(sorted(floor.experiments()))}; calibrate '
+                'with --held-out bags of the experiments you diagnose')
         if abs(floor.analysis_band_hz - f_c) > 1e-6:
             # the floor's figures are of another band: comparable only roughly
             floor_info['band_mismatch_hz'] = [floor.analysis_band_hz, f_c]

@@ -106,6 +106,9 @@ def diagnosis_markdown(dg: Diagnosis, figures: Sequence[str] = ()) -> str:
                   f'{mvh["excess_nrmse"]:.3f} ± {mvh["tolerance"]:.3f}',
                   f'{where} healthy runs of {", ".join(mvh["judged_experiments"])}; '
                   'tolerance: two standard deviations of their own scatter'
+                  + ('; **no healthy run of today\'s held-out experiments** ({}): a rough '
+                     'stand-in'.format(', '.join(mvh['other_experiments']))
+                     if mvh.get('other_experiments') else '')
                   + ('; **measured in another analysis band** ({:.0f} Hz against {:.0f} Hz: '
                      'give `--band`)'.format(*mvh['band_mismatch_hz'])
                      if mvh.get('band_mismatch_hz') else '')]]
