@@ -25,7 +25,8 @@ Run (documented in ``docs/diagnosis-validation.md``)::
     python -m sea_diagnosis.cli.diagnose_validation --bench other --out validation_other
 
 Scores: top-1 identification (the first term selected is the drawn effect), all true
-effects of a combination in the selected set, parameter error of the true effect,
+effects of a combination in the selected set, parameter error of the true effect (on the
+other-form benches of its change since the calibration: :func:`change_errors`),
 held-out gap reduction once the true effect is fitted, false claims on controls (any
 term selected) and on out-of-library cases (verdict ``explained``), false terms in effect
 cases (a selected term that is not a true effect, unless the diagnosis reports it in an
@@ -558,6 +559,8 @@ def aggregate(results: Sequence[CaseResult]) -> dict[str, Any]:
     perr = [abs(v) for r in exact for v in r.scores['param_error'].values() if v is not None]
     perr_all = [abs(v) for r in effect_cases for v in r.scores['param_error'].values()
                 if v is not None]
+    perr_abs = [abs(v) for r in effect_cases for v in r.scores.get(
+        'param_error_absolute', r.scores['param_error']).values() if v is not None]
     removed = [r.scores['held_gap_removed_true'] for r in effect_cases
                if r.scores.get('held_gap_removed_true') is not None]
     controls = [r for r in results if r.case.category == 'control']
@@ -582,6 +585,7 @@ def aggregate(results: Sequence[CaseResult]) -> dict[str, Any]:
         'param_error_median_abs': float(np.median(perr)) if perr else None,
         'param_error_within_25pct_comparable': rate([e <= 0.25 for e in perr_all]),
         'param_error_comparable_values': len(perr_all),
+        'param_error_within_25pct_absolute': rate([e <= 0.25 for e in perr_abs]),
         'effect_cases_false_terms': sum(len(r.scores.get('false_terms', []))
                                         for r in effect_cases),
         'effect_cases_with_false_terms': sum(bool(r.scores.get('false_terms'))
@@ -618,6 +622,19 @@ def _pct(x: float | None) -> str:
     return '—' if x is None else f'{100 * x:.0f} %'
 
 
+def _param_error_text(errors: Mapping[str, float | None],
+                      absolute: Mapping[str, float | None]) -> str:
+    """The scored errors, each with its absolute figure where that differs."""
+    def one(name: str, v: float | None) -> str:
+        if v is None:
+            return '—'
+        a = absolute.get(name)
+        return f'{100 * v:+.1f} %' + (f' (absolute {100 * a:+.1f} %)' if a is not None
+                                       and abs(a - v) > 5e-4 else '')
+
+    return ', '.join(one(k, v) for k, v in errors.items()) or '—'
+
+
 def results_markdown(results: Sequence[CaseResult], agg: Mapping[str, Any], command: str,
                      calibration: Calibration | None = None) -> str:
     """Markdown table of every case plus the headline figures (with the calibration the
@@ -636,7 +653,10 @@ def results_markdown(results: Sequence[CaseResult], agg: Mapping[str, Any], comm
                  f'{agg["effect_cases_with_false_terms"]} cases; ambiguity sets reported: '
                  f'{agg["ambiguity_sets_reported"]}; parameter error within ±25 % where '
                  f'comparable: {_pct(agg["param_error_within_25pct_comparable"])} of '
-                 f'{agg["param_error_comparable_values"]}; out-of-library false claims: '
+                 f'{agg["param_error_comparable_values"]} (additive amounts as their change '
+                 f'since calibration; as absolute values '
+                 f'{_pct(agg.get("param_error_within_25pct_absolute"))}); out-of-library '
+                 f'false claims: '
                  f'{agg["out_of_library_false_claims"]} of {agg["out_of_library"]}.', '']
     lines = [*head,
              '| figure | value | goal |', '|---|---|---|',
@@ -671,9 +691,8 @@ def results_markdown(results: Sequence[CaseResult], agg: Mapping[str, Any], comm
     for r in results:
         drawn = ', '.join(f'{e.candidate} {e.value:.4g}' for e in r.case.effects) or (
             ', '.join(f'{k}={v:.4g}' for k, v in r.case.overrides.items()) or '—')
-        perr = r.scores.get('param_error') or {}
-        perr_txt = ', '.join(f'{100 * v:+.1f} %' if v is not None else '—'
-                             for v in perr.values()) or '—'
+        perr_txt = _param_error_text(r.scores.get('param_error') or {},
+                                     r.scores.get('param_error_absolute') or {})
         rem = r.scores.get('held_gap_removed_true')
         change = r.scores.get('bench_change')
         change_txt = (f'{max(change.values()):.3f}' + (
@@ -806,6 +825,55 @@ def leakage_error(case: Case, dg: Diagnosis, variant: str = HEALTHY_DEFAULT) -> 
     dp_pa = dg.leakage['dp_pa']['rms']
     true = steady_leakage_m3_per_s(healthy_spec(variant=variant, **case.overrides), dp_pa)
     return float(dg.leakage['after_m3_per_s']['rms'] / true - 1.0)
+
+
+ADDITIVE_EFFECTS: dict[str, tuple[str, str]] = {
+    'entrained_air': ('air_fraction', 'fluid.air_fraction'),
+    'spring_hysteresis': ('spring_dahl_max_nm', 'spring.hysteresis_torque_nm'),
+}
+"""Effects whose candidate parameter is an absolute amount the healthy bench has some of:
+the emulator's field and the model's parameter of it (both in the candidate's unit)."""
+
+
+def change_errors(case: Case, dg: Diagnosis, model: PlantParams,
+                  variant: str = HEALTHY_DEFAULT) -> dict[str, float | None]:
+    """Errors of the diagnosed *change since calibration* of the case's additive effects
+    (:data:`ADDITIVE_EFFECTS` and the pump leakage), as ``fitted / true - 1`` of the changes.
+
+    A calibration against a bench of other laws sets an additive parameter to whatever
+    stands in best for the healthy bench (on bench a the calibrated free air is 1 %, the
+    emulator's 0.4 %: the model's air also carries compliance of other forms), so the
+    diagnosed absolute carries that offset.  What the diagnosis claims is the change:
+    ``fitted - calibrated`` against ``true - healthy`` (the emulator's own values), as the
+    friction and stiffness factors are already compared.  The leakage is compared where
+    the runs saw it (:func:`leakage_error`'s ``dp``): the diagnosed model's leak minus the
+    calibrated model's, against the emulator's case leak minus its healthy leak.  None
+    where the diagnosis named no term of the effect or the true change is zero.
+    """
+    out: dict[str, float | None] = {}
+    case_spec = healthy_spec(variant=variant, **case.overrides)
+    healthy = healthy_spec(variant=variant)
+    for e in case.effects:
+        if e.candidate == 'pump_leakage':
+            if dg.leakage is None:
+                out[e.candidate] = None
+                continue
+            dp_pa = dg.leakage['dp_pa']['rms']
+            true = (steady_leakage_m3_per_s(case_spec, dp_pa)
+                    - steady_leakage_m3_per_s(healthy, dp_pa))
+            fitted = dg.leakage['after_m3_per_s']['rms'] - dg.leakage['before_m3_per_s']['rms']
+        elif e.candidate in ADDITIVE_EFFECTS:
+            field_name, key = ADDITIVE_EFFECTS[e.candidate]
+            value = _fit_value(dg, e.candidate)
+            if value is None:
+                out[e.candidate] = None
+                continue
+            true = getattr(case_spec, field_name) - getattr(healthy, field_name)
+            fitted = value - float(model[key])
+        else:
+            continue
+        out[e.candidate] = float(fitted / true - 1.0) if true != 0.0 else None
+    return out
 
 
 def other_cases() -> list[Case]:
@@ -1109,6 +1177,12 @@ def run_other_case(case: Case, calibration: Calibration, *,
     scores = score_case(case, dg, runs[0].setup.control_period_s * 1e3)
     if 'pump_leakage' in scores.get('param_error', {}):
         scores['param_error']['pump_leakage'] = leakage_error(case, dg, calibration.variant)
+    # the absolute figures kept; the change since calibration is what is scored
+    model = (load_profile(calibration.model) if isinstance(calibration.model, (str, Path))
+             else calibration.model)
+    scores['param_error_absolute'] = dict(scores.get('param_error', {}))
+    scores.setdefault('param_error', {}).update(
+        change_errors(case, dg, model, calibration.variant))
     change = bench_change(runs, *healthy_and_repeat(plans, calibration.variant),
                           analysis_band_hz(runs))
     scores['bench_change'] = change

@@ -190,3 +190,45 @@ def test_a_term_reported_ambiguous_with_the_true_effect_is_no_false_claim() -> N
     other = score_case(case, diagnosis([{'term': 'current_loop_lag',
                                          'members': ['current_loop_lag', 'amplifier_gain']}]))
     assert other['false_terms'] == ['current_loop_lag']
+
+
+def test_additive_effects_are_scored_by_their_change_since_calibration() -> None:
+    """A calibration that set the free air to 1 % where the emulator has 0.4 % (the
+    model's air standing in for compliance of other laws), then a diagnosis that adds
+    exactly the case's 2.6 points: the change scores 0, the absolute +20 %.  The same
+    for a leak whose calibrated healthy part is 20 % high: the x 4 case's added leak is
+    matched exactly, so the change scores 0 where the absolute reads +5 %."""
+    from types import SimpleNamespace
+
+    from sea_diagnosis.other_bench import healthy_spec, steady_leakage_m3_per_s
+    from sea_diagnosis.validation import change_errors, leakage_error
+    from sea_plant_sim.params import load_profile
+
+    model = load_profile('as_built').with_overrides({'fluid.air_fraction': 0.01})
+    air = next(c for c in other_cases() if c.name == 'o_air_3pct')
+    added = 0.03 - healthy_spec().air_fraction
+    dg = SimpleNamespace(selected=[{'name': 'entrained_air', 'values': [0.01 + added],
+                                    'estimates': [{'at_bound': False}]}],
+                         ranking=[], leakage=None)
+    assert change_errors(air, dg, model)['entrained_air'] == pytest.approx(0.0, abs=1e-12)
+    assert score_case(air, SimpleNamespace(
+        **vars(dg), selected_names=lambda: ['entrained_air'],
+        gap_before={'held_out': {'overall_excess_nrmse': 0.1}},
+        gap_after={'held_out': {'overall_excess_nrmse': 0.05}}, options={'gap_tol': 0.03},
+        ambiguity=[], verdict='explained'))['param_error']['entrained_air'] == pytest.approx(
+            (0.01 + added) / 0.03 - 1.0)
+    # a diagnosis that named no air: no figure
+    assert change_errors(air, SimpleNamespace(selected=[], ranking=[], leakage=None),
+                         model)['entrained_air'] is None
+
+    leak_case = next(c for c in other_cases() if c.name == 'o_leakage_large')
+    dp = 1.5e5
+    healthy_q = steady_leakage_m3_per_s(healthy_spec(), dp)
+    case_q = steady_leakage_m3_per_s(healthy_spec(**leak_case.overrides), dp)
+    assert case_q == pytest.approx(4.0 * healthy_q)
+    before = 1.2 * healthy_q
+    leak = {'dp_pa': {'rms': dp}, 'before_m3_per_s': {'rms': before},
+            'after_m3_per_s': {'rms': before + case_q - healthy_q}}
+    dg = SimpleNamespace(selected=[], ranking=[], leakage=leak)
+    assert change_errors(leak_case, dg, model)['pump_leakage'] == pytest.approx(0.0, abs=1e-12)
+    assert leakage_error(leak_case, dg) == pytest.approx(0.05, rel=1e-9)
