@@ -615,25 +615,20 @@ def _estimates(ctx: _Ctx, u: np.ndarray, a_full: np.ndarray,
         start += sizes[i]
         cost = max(float(np.sum(r ** 2)), 1e-30)
         info += ctx.n_eff(i, sig) / cost * (a.T @ a)
+    absent = np.array([cp.pdef.lower == 0.0 and u[j] <= 1e-3
+                       for j, cp in enumerate(ctx.params)], dtype=bool)
+    at_bound = ~absent & ((u <= 1e-3) | (u >= 1.0 - 1e-3))
+    cov, undetermined = gauss_newton_covariance(info, held=absent | at_bound)
     out = []
-    flags = []
     for j, cp in enumerate(ctx.params):
         d = cp.pdef
-        absent = d.lower == 0.0 and u[j] <= 1e-3
-        at_bound = not absent and (u[j] <= 1e-3 or u[j] >= 1.0 - 1e-3)
-        flags.append((absent, at_bound))
-    cov, undetermined = gauss_newton_covariance(
-        info, held=np.array([a or b for a, b in flags], dtype=bool))
-    for j, cp in enumerate(ctx.params):
-        d = cp.pdef
-        absent, at_bound = flags[j]
         s = math.sqrt(max(cov[j, j], 0.0))
         if undetermined[j] or s >= 1.0:
             lo = hi = None
         else:
             lo, hi = _from_unit_open(d, u[j] - s), _from_unit_open(d, u[j] + s)
         out.append(CalEstimate(d.name, d.unit, float(d.from_unit(u[j])), lo, hi,
-                               bool(at_bound), absent=bool(absent), lower=d.lower,
+                               bool(at_bound[j]), absent=bool(absent[j]), lower=d.lower,
                                upper=d.upper))
     return out
 
@@ -657,8 +652,6 @@ def gauss_newton_covariance(info: np.ndarray, held: np.ndarray | None = None,
     held = np.zeros(n, bool) if held is None else np.asarray(held, bool)
     cov = np.zeros((n, n))
     diag = np.diag(info).astype(float)
-    with np.errstate(divide='ignore'):
-        cond = np.where(diag > 0.0, 1.0 / np.where(diag > 0.0, diag, 1.0), np.inf)
     undetermined = ~(diag > 0.0) | ~np.isfinite(diag)
     free = np.flatnonzero(~held & ~undetermined)
     if free.size:
@@ -671,7 +664,7 @@ def gauss_newton_covariance(info: np.ndarray, held: np.ndarray | None = None,
         if np.any(~keep):
             undetermined[free] |= np.abs(v[:, ~keep]).max(axis=1) > 0.3
     for j in np.flatnonzero(held & ~undetermined):
-        cov[j, j] = cond[j]
+        cov[j, j] = 1.0 / diag[j]
     return cov, undetermined
 
 
