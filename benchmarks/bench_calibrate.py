@@ -15,9 +15,14 @@ Timed:
 
 The last line is the headline: budgets / measured for both.
 
-Measured 2026-12-25 10:21 UTC (2 cores, nothing else running; 16 parameters, the spring's
-damping and hysteresis and the pump's Stribeck velocity among them): calibration 44 s,
-diagnosis 8 s; explained by entrained_air (held-out gap 0.147 -> 0.002).  Earlier that
+Measured 2026-12-25 12:22 UTC (2 cores, nothing else running): calibration 41 s, diagnosis
+7 s; explained by entrained_air (held-out gap 0.147 -> 0.002); every fitted parameter now
+with a 1σ interval (before the covariance was judged in correlation form, 10:21 UTC, 44 s
+and 8 s, all sixteen printed "not determined").  The intervals are statistical and
+optimistic where parameters trade: the free air reads 0.92 % (1σ 0.91-0.94 %) against
+the bench's 1 %, the extra line volume beside it 21 mL (1σ 13-29 mL) against none.
+Earlier (16 parameters, the spring's damping and hysteresis and the pump's Stribeck
+velocity among them, 10:21 UTC): calibration 44 s, diagnosis 8 s.  Earlier that
 day (13 parameters with the vane presliding, released after the others, load average
 1.5): calibration 30 s and 35 s, diagnosis 8 s and 7 s; explained by entrained_air
 (held-out gap 0.148 -> 0.002, floor 0.001 +- 0.005, the tolerance at its resolution;
