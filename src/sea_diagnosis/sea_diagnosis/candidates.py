@@ -504,9 +504,12 @@ def get_candidate(name: str) -> Candidate:
                              ) from None
 
 
-def nominal_values(candidate: Candidate, base: PlantParams, ctx: CandidateContext
-                   ) -> tuple[float, ...]:
-    """The parameter values at which ``candidate`` leaves ``base`` unchanged."""
+def nominal_values(candidate: Candidate, base: PlantParams,
+                   ctx: CandidateContext | None = None) -> tuple[float, ...]:
+    """The parameter values at which ``candidate`` leaves ``base`` unchanged.
+
+    ``ctx`` is needed only where the value depends on the runs (the sensor resolution, in
+    N·m of the driver's spring calibration)."""
     if candidate.name == 'pump_leakage':
         return (float(base['pump.volumetric_efficiency']),)
     if candidate.name == 'entrained_air':
@@ -528,6 +531,8 @@ def nominal_values(candidate: Candidate, base: PlantParams, ctx: CandidateContex
     if candidate.name == 'sensor_play':
         return (float(base['sensors.spring_encoder_play_rad']),)
     if candidate.name == 'sensor_resolution':
+        if ctx is None:
+            raise DiagnosisError('nominal_values: sensor_resolution needs the runs\' context')
         counts = float(base['sensors.spring_encoder_counts_per_rev'])
         return (2.0 * math.pi * ctx.spring_calibration_nm_per_rad / counts,)
     return tuple(p.nominal for p in candidate.params)

@@ -56,7 +56,7 @@ from sea_msgs_py import contract
 from sea_plant_sim.params import PlantParams, load_profile
 
 from .calibrate import calibrate
-from .candidates import EFFECTS, keep_pressure_friction
+from .candidates import EFFECTS, get_candidate, keep_pressure_friction, nominal_values
 from .compare import SIGNALS, BenchReference, analysis_band_hz
 from .data import BenchRun, from_record, load_bag, setup_from_plan
 from .engine import (
@@ -827,12 +827,13 @@ def leakage_error(case: Case, dg: Diagnosis, variant: str = HEALTHY_DEFAULT) -> 
     return float(dg.leakage['after_m3_per_s']['rms'] / true - 1.0)
 
 
-ADDITIVE_EFFECTS: dict[str, tuple[str, str]] = {
-    'entrained_air': ('air_fraction', 'fluid.air_fraction'),
-    'spring_hysteresis': ('spring_dahl_max_nm', 'spring.hysteresis_torque_nm'),
+ADDITIVE_EFFECTS: dict[str, str] = {
+    'entrained_air': 'air_fraction',
+    'spring_hysteresis': 'spring_dahl_max_nm',
 }
 """Effects whose candidate parameter is an absolute amount the healthy bench has some of:
-the emulator's field and the model's parameter of it (both in the candidate's unit)."""
+the emulator's field of it (in the candidate's unit; the model's value is the candidate's
+:func:`~sea_diagnosis.candidates.nominal_values`)."""
 
 
 def change_errors(case: Case, dg: Diagnosis, model: PlantParams,
@@ -863,13 +864,13 @@ def change_errors(case: Case, dg: Diagnosis, model: PlantParams,
                     - steady_leakage_m3_per_s(healthy, dp_pa))
             fitted = dg.leakage['after_m3_per_s']['rms'] - dg.leakage['before_m3_per_s']['rms']
         elif e.candidate in ADDITIVE_EFFECTS:
-            field_name, key = ADDITIVE_EFFECTS[e.candidate]
+            field_name = ADDITIVE_EFFECTS[e.candidate]
             value = _fit_value(dg, e.candidate)
             if value is None:
                 out[e.candidate] = None
                 continue
             true = getattr(case_spec, field_name) - getattr(healthy, field_name)
-            fitted = value - float(model[key])
+            fitted = value - nominal_values(get_candidate(e.candidate), model)[0]
         else:
             continue
         out[e.candidate] = float(fitted / true - 1.0) if true != 0.0 else None
