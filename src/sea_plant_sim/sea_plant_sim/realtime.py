@@ -16,10 +16,13 @@ taken is *in time*; later ones are *late*; samples never answered within
 ``horizon`` periods are *missing* (counted once the loop has closed: the
 first answer).  Latencies go into a fixed 10 µs histogram
 (percentiles of a 10-minute run at 1 kHz without keeping 600 000 values).
+In ``plant_sim`` the sampling thread reports samples and the executor thread
+the answers, so :class:`AnswerStats` holds a lock.
 """
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -109,11 +112,17 @@ class AnswerStats:
         Control period, ns: an answer within one period of its sample is in time.
     horizon
         A sample not answered this many periods after it was published is missing.
+
+    Notes
+    -----
+    Thread-safe: :meth:`sent` and :meth:`answer` may come from different threads;
+    both change the dict of unanswered samples.
     """
 
     def __init__(self, period_ns: int, horizon: int = 100) -> None:
         self.period_ns = int(period_ns)
         self.horizon = int(horizon)
+        self._lock = threading.Lock()
         self._sent: dict[int, int] = {}  # index -> publish time (monotonic ns), unanswered
         self.samples = 0
         self.answered = 0
@@ -126,37 +135,39 @@ class AnswerStats:
 
     def sent(self, index: int, now_ns: int) -> None:
         """Sample ``index`` was published at ``now_ns``."""
-        self._sent[index] = now_ns
-        self.samples += 1
-        stale = index - self.horizon
-        while self._sent:  # insertion order = index order: the oldest first
-            oldest = next(iter(self._sent))
-            if oldest > stale:
-                break
-            del self._sent[oldest]
-            # before the loop first closed (nodes starting) a silence is no miss
-            if self.first_answered is not None and oldest > self.first_answered:
-                self.missing += 1
+        with self._lock:
+            self._sent[index] = now_ns
+            self.samples += 1
+            stale = index - self.horizon
+            while self._sent:  # insertion order = index order: the oldest first
+                oldest = next(iter(self._sent))
+                if oldest > stale:
+                    break
+                del self._sent[oldest]
+                # before the loop first closed (nodes starting) a silence is no miss
+                if self.first_answered is not None and oldest > self.first_answered:
+                    self.missing += 1
 
     def answer(self, index: int, now_ns: int) -> float | None:
         """The raw command for sample ``index`` arrived at ``now_ns``; its latency, s.
 
         ``None`` for a repeated answer or one for a sample not (or no longer) waiting.
         """
-        sent_ns = self._sent.pop(index, None)
-        if sent_ns is None:
-            return None
-        if self.first_answered is None:
-            self.first_answered = index
-        latency = max(0, now_ns - sent_ns)
-        self.answered += 1
-        if latency <= self.period_ns:
-            self.in_time += 1
-        else:
-            self.late += 1
-        self.max_ns = max(self.max_ns, latency)
-        self._histogram[min(latency // HISTOGRAM_BIN_NS, len(self._histogram) - 1)] += 1
-        return latency * 1e-9
+        with self._lock:
+            sent_ns = self._sent.pop(index, None)
+            if sent_ns is None:
+                return None
+            if self.first_answered is None:
+                self.first_answered = index
+            latency = max(0, now_ns - sent_ns)
+            self.answered += 1
+            if latency <= self.period_ns:
+                self.in_time += 1
+            else:
+                self.late += 1
+            self.max_ns = max(self.max_ns, latency)
+            self._histogram[min(latency // HISTOGRAM_BIN_NS, len(self._histogram) - 1)] += 1
+            return latency * 1e-9
 
     def percentile_s(self, q: float) -> float:
         """Latency percentile ``q`` (0-100) of the answered samples, s (bin upper edge)."""
@@ -174,9 +185,10 @@ class AnswerStats:
 
     def summary(self) -> dict[str, float | int]:
         """The figures ``plant_sim`` shows on ``/diagnostics``."""
-        return {'answered': self.answered, 'answered_in_time': self.in_time,
-                'answers_late': self.late, 'answers_missing': self.missing,
-                'in_time_share': self.in_time_share,
-                'latency_p50_ms': self.percentile_s(50) * 1e3,
-                'latency_p99_ms': self.percentile_s(99) * 1e3,
-                'latency_max_ms': self.max_ns * 1e-6}
+        with self._lock:
+            return {'answered': self.answered, 'answered_in_time': self.in_time,
+                    'answers_late': self.late, 'answers_missing': self.missing,
+                    'in_time_share': self.in_time_share,
+                    'latency_p50_ms': self.percentile_s(50) * 1e3,
+                    'latency_p99_ms': self.percentile_s(99) * 1e3,
+                    'latency_max_ms': self.max_ns * 1e-6}

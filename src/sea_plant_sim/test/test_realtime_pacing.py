@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import sys
+import threading
+
 import pytest
 
 from sea_plant_sim.realtime import AnswerStats, DeadlineSchedule
@@ -64,3 +67,37 @@ def test_answer_latencies_in_time_late_missing():
     assert a.percentile_s(50) == pytest.approx(0.31e-3)
     assert a.percentile_s(99) == pytest.approx(1.5e-3, abs=1e-5)
     assert a.max_ns == 1_500_000
+
+
+def test_answers_from_another_thread_while_samples_are_sent_lose_nothing():
+    """plant_sim's sampling thread sends while its executor thread answers.
+
+    Unlocked, the pruning of stale samples iterated the dict the other thread popped
+    from ("dictionary changed size during iteration"), which ended the sampling
+    thread: the sensors stopped while the process lived on.
+    """
+    n = 100_000
+    a = AnswerStats(MS, horizon=5)
+    errors: list[BaseException] = []
+    switch = sys.getswitchinterval()
+    sys.setswitchinterval(1e-5)  # hand the GIL over often, as plant_sim does (0.2 ms)
+
+    def send() -> None:
+        try:
+            for k in range(n):
+                a.sent(k, k * MS)
+        except BaseException as exc:  # noqa: BLE001 - reported by the assertion below
+            errors.append(exc)
+
+    sender = threading.Thread(target=send)
+    try:
+        sender.start()
+        answered = sum(a.answer(k, k * MS + 1) is not None for k in range(n))
+        sender.join()
+    finally:
+        sys.setswitchinterval(switch)
+    assert errors == []
+    assert a.samples == n
+    # every sample is answered, missing (pruned unanswered) or still waiting
+    assert a.answered == answered
+    assert a.answered + a.missing + len(a._sent) == n - a.first_answered
