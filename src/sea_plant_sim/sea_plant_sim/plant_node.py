@@ -142,6 +142,9 @@ class PlantSimNode(Node):
         self.answers = AnswerStats(self.period_ns)
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
+        self._sampling_error: BaseException | None = None
+        # the sampling thread's failure is raised in the executor, so the process ends
+        self._sampling_failed = self.create_guard_condition(self._raise_sampling_error)
         if self.lockstep:
             self.create_timer(0.02, self._kick, clock=wall)
         else:
@@ -175,12 +178,21 @@ class PlantSimNode(Node):
 
     # ------------------------------------------------------ realtime sampling
     def _sample_loop(self) -> None:
-        """The sampling thread; it ends quietly when rclpy shuts down under it."""
+        """The sampling thread; it ends quietly when rclpy shuts down under it.
+
+        Any other failure ends the process (through the executor): a thread that died
+        alone would leave a live node whose sensors have stopped.
+        """
         try:
             self._sample_on_deadlines()
-        except Exception:  # noqa: BLE001 - a publish after shutdown ends the thread
+        except Exception as exc:  # noqa: BLE001 - a publish after shutdown ends the thread
             if not self._stop.is_set() and self.context.ok():
-                raise
+                self._sampling_error = exc
+                self._sampling_failed.trigger()
+
+    def _raise_sampling_error(self) -> None:
+        raise RuntimeError('plant_sim: the sampling thread failed, the sensors stopped'
+                           ) from self._sampling_error
 
     def _sample_on_deadlines(self) -> None:
         """Sample on absolute wall-clock deadlines."""
