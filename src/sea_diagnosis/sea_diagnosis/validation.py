@@ -38,7 +38,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -74,7 +74,8 @@ from .runner import simulate
 
 __all__ = ['EXPERIMENT_SET', 'Calibration', 'Case', 'TrueEffect', 'calibrate_on_healthy',
            'healthy_floor', 'leakage_error', 'rescore', 'rescore_markdown',
-           'draw_cases', 'generate_other_runs', 'generate_runs', 'other_cases', 'run_case',
+           'draw_cases', 'follow_up_ambiguity', 'generate_other_runs', 'generate_runs',
+           'other_cases', 'run_case',
            'run_other_case', 'score_case']
 
 NOMINAL = 'as_built'
@@ -570,6 +571,7 @@ def aggregate(results: Sequence[CaseResult]) -> dict[str, Any]:
         return float(np.mean(xs)) if xs else None
 
     visible = [r for r in ident if r.scores.get('bench_change_visible', True)]
+    follow = [r.scores['follow_up'] for r in results if r.scores.get('follow_up')]
     return {
         'cases': len(results),
         'top1_rate': rate([r.scores['top1_correct'] for r in ident]),
@@ -591,6 +593,11 @@ def aggregate(results: Sequence[CaseResult]) -> dict[str, Any]:
         'effect_cases_with_false_terms': sum(bool(r.scores.get('false_terms'))
                                              for r in effect_cases),
         'ambiguity_sets_reported': sum(bool(r.scores.get('ambiguity')) for r in results),
+        'follow_ups': len(follow),
+        'follow_ups_resolved_true': sum(bool(f['resolved'] and f['top1_correct'])
+                                        for f in follow),
+        'follow_ups_top1_true': sum(bool(f['top1_correct']) for f in follow),
+        'follow_ups_false_terms': sum(len(f['false_terms']) for f in follow),
         'held_gap_removed_true_median': float(np.median(removed)) if removed else None,
         'held_gap_removed_true_ge_70pct': rate([x >= 0.70 for x in removed]),
         'held_gap_not_significant': sum(not r.scores.get('held_gap_significant', True)
@@ -702,7 +709,29 @@ def results_markdown(results: Sequence[CaseResult], agg: Mapping[str, Any], comm
                      f'{" + ".join(r.selected) or "—"} | {perr_txt} | {_pct(rem)} | '
                      f'{", ".join(r.scores.get("at_bound_terms", [])) or "—"} | '
                      f'{change_txt} | {r.case.note} |')
+    lines += _follow_up_lines(results, agg)
     return '\n'.join(lines) + '\n'
+
+
+def _follow_up_lines(results: Sequence[CaseResult], agg: Mapping[str, Any]) -> list[str]:
+    """The follow-ups of the ambiguity sets (:func:`follow_up_ambiguity`), as a table."""
+    rows = [r for r in results if r.scores.get('follow_up')]
+    if not rows:
+        return []
+    out = ['', '## Ambiguity sets followed up', '',
+           f'The proposed experiment run on the same bench, the case diagnosed again '
+           f'(fitted on every earlier run, judged on the new one): '
+           f'{agg["follow_ups_resolved_true"]} of '
+           f'{agg["follow_ups"]} sets resolved to a true effect, the true effect first in '
+           f'{agg["follow_ups_top1_true"]}, {agg["follow_ups_false_terms"]} false terms.', '',
+           '| case | set | experiment | verdict after | selected after | sets left |',
+           '|---|---|---|---|---|---|']
+    for r in rows:
+        f = r.scores['follow_up']
+        left = '; '.join('{' + ', '.join(m) + '}' for m in f['ambiguity']) or '—'
+        out.append(f'| {r.case.name} | {", ".join(f["set"])} | {f["experiment"]} | '
+                   f'{f["verdict"]} | {" + ".join(f["selected"]) or "—"} | {left} |')
+    return out
 
 
 def thesis_case(out_dir: str | Path, *, jobs: int = 2, models: Sequence[str] = (
@@ -1165,9 +1194,11 @@ def calibrate_on_healthy(*, nominal: str = NOMINAL, bag_dir: str | Path | None =
 def run_other_case(case: Case, calibration: Calibration, *,
                    options: DiagnosisOptions | None = None,
                    bag_root: str | Path | None = None,
-                   plans: Mapping[str, ExperimentPlan] | None = None) -> CaseResult:
+                   plans: Mapping[str, ExperimentPlan] | None = None,
+                   follow_up: bool = True) -> CaseResult:
     """Generate a case on the other bench, diagnose it (blind) against the calibrated
-    model, score it."""
+    model, score it; with ``follow_up``, an ambiguity set is followed up
+    (:func:`follow_up_ambiguity`, ``scores['follow_up']``)."""
     t0 = time.perf_counter()
     bag_dir = None if bag_root is None else Path(bag_root) / case.name
     plans = plans or experiment_plans()
@@ -1201,9 +1232,47 @@ def run_other_case(case: Case, calibration: Calibration, *,
         # calibration is not the case's effect); not scored when the change itself is
         # within the floor's tolerance (the ratio of two small numbers says nothing)
         scores['held_change_removed_true'] = removed * before / (before - floor)
+    if follow_up and dg.ambiguity and case.category != 'control':
+        scores['follow_up'] = follow_up_ambiguity(case, calibration, dg, runs, train,
+                                                  options=options, bag_dir=bag_dir)
     return CaseResult(case, dg.verdict, dg.selected_names(),
                       dg.selected_names()[0] if dg.selected else None, scores,
                       time.perf_counter() - t0, dg)
+
+
+def follow_up_ambiguity(case: Case, calibration: Calibration, dg: Diagnosis,
+                        runs: Sequence[BenchRun], train: Sequence[str], *,
+                        options: DiagnosisOptions | None = None,
+                        bag_dir: str | Path | None = None) -> dict[str, Any]:
+    """What the lab does with an ambiguity set: run the experiment the report proposes.
+
+    The first proposal of the first set (its experiment and parameters, with the
+    controller of the runs diagnosed) is played on the same bench, with the case's
+    changes, and the case is diagnosed again: fitted on every run so far, judged on the
+    new one alone (held out), as a lab tests the set's members on the experiment that
+    tells them apart. The scores say whether the proposal resolved the set, and to
+    what: ``resolved`` (no ambiguity set left), ``top1_correct``, ``false_terms``.
+    """
+    proposal = dg.ambiguity[0]['experiments'][0]
+    label = f"follow_up_{proposal['experiment']}"
+    plan = build_plan(proposal['experiment'], proposal['params'])
+    extra = generate_other_runs(case, bag_dir=bag_dir, plans={label: plan},
+                                variant=calibration.variant)
+    # fitted on every run so far, judged on the new one (the floor's band, so that its
+    # figures compare alike)
+    if calibration.floor is not None:
+        options = replace(options or DiagnosisOptions(),
+                          f_c_hz=calibration.floor.analysis_band_hz)
+    dg2 = diagnose([*runs, *extra], calibration.model, train=[r.label for r in runs],
+                   options=options, floor=calibration.floor,
+                   training_floor=calibration.training_floor)
+    after = score_case(case, dg2, runs[0].setup.control_period_s * 1e3)
+    return {'experiment': proposal['experiment'], 'params': dict(proposal['params']),
+            'set': list(dg.ambiguity[0]['members']), 'verdict': dg2.verdict,
+            'selected': dg2.selected_names(),
+            'ambiguity': [list(a['members']) for a in dg2.ambiguity],
+            'resolved': not dg2.ambiguity, 'top1_correct': after.get('top1_correct'),
+            'false_terms': after.get('false_terms', []), 'summary': dg2.summary}
 
 
 def healthy_floor(model: str | Path | PlantParams, *,

@@ -93,6 +93,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help='other bench: diagnose against this calibrated profile (e.g. '
                              'OUT/calibration/calibrated.yaml of an earlier run) instead of '
                              'calibrating again')
+    parser.add_argument('--no-follow-up', action='store_true',
+                        help='other bench: do not run the experiment an ambiguity set '
+                             'proposes and diagnose again with it (default: do)')
     parser.add_argument('--quick', action='store_true',
                         help='a small case set (control, one effect, one out of library)')
     parser.add_argument('--thesis', action='store_true',
@@ -166,7 +169,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         prog = None if args.quiet else default_progress(f'{case.name}')
         opts = DiagnosisOptions(jobs=args.jobs, progress=prog)
         if calibration is not None:
-            res = run_other_case(case, calibration, options=opts, bag_root=bag_root)
+            res = run_other_case(case, calibration, options=opts, bag_root=bag_root,
+                                 follow_up=not args.no_follow_up)
         else:
             res = run_case(case, options=opts, bag_root=bag_root)
         results.append(res)
