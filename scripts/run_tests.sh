@@ -18,7 +18,8 @@ mkdir -p build/_system_tests
 # The system tests run real processes whose timing depends on DDS discovery and the
 # machine's load (docs/reliability.md, "DDS timing"): a failure is run again once
 # (pytest-rerunfailures, a colcon-core dependency) and reported as a rerun in the
-# summary, by name (-rR); a test that fails twice fails the run.
+# summary, by name (-rR), with its first failure printed in full (test/conftest.py);
+# a test that fails twice fails the run.
 python -m pytest test -p no:cacheprovider --junitxml=build/_system_tests/pytest.xml -q \
   --reruns 1 --reruns-delay 2 -rfER \
   || rc=$?

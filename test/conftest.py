@@ -17,9 +17,11 @@ import pytest
 from sea_experiments.graph import Graph, claim_domain_id, isolated_env
 
 _DOMAIN_ID = claim_domain_id()
+_CONFIG: list[pytest.Config] = []
 
 
 def pytest_configure(config):
+    _CONFIG.append(config)
     if 'AMENT_PREFIX_PATH' not in os.environ:
         raise pytest.UsageError(
             'system tests need the colcon install tree: run scripts/run_tests.sh, or '
@@ -36,3 +38,22 @@ def graph(tmp_path):
         yield g
     finally:
         g.stop()
+
+
+def pytest_runtest_logreport(report):
+    """A failure that passes when run again (``--reruns``) is printed, not only named.
+
+    pytest-rerunfailures reports such a test as passed with a rerun; its first failure,
+    the only evidence of what the machine's timing did, would otherwise be lost.
+    """
+    if report.outcome != 'rerun' or not _CONFIG:
+        return
+    terminal = _CONFIG[0].pluginmanager.get_plugin('terminalreporter')
+    if terminal is None:
+        return
+    terminal.write_line('')
+    terminal.write_sep('-', f'first failure of {report.nodeid} (run again)')
+    terminal.write_line(report.longreprtext)
+    for name, content in report.sections:
+        terminal.write_sep('.', name)
+        terminal.write_line(content[-4000:])  # the end of a long capture: the failure's
