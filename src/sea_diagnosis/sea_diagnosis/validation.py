@@ -30,7 +30,9 @@ other-form benches of its change since the calibration: :func:`change_errors`),
 held-out gap reduction once the true effect is fitted, false claims on controls (any
 term selected) and on out-of-library cases (verdict ``explained``), false terms in effect
 cases (a selected term that is not a true effect, unless the diagnosis reports it in an
-ambiguity set together with a true effect: ``ambiguous_terms``).
+ambiguity set together with a true effect: ``ambiguous_terms``). On the other-form
+benches an ambiguity set is followed up with the experiment the report proposes
+(:func:`follow_up_ambiguity`), scored apart.
 """
 
 from __future__ import annotations
@@ -1233,7 +1235,7 @@ def run_other_case(case: Case, calibration: Calibration, *,
         # within the floor's tolerance (the ratio of two small numbers says nothing)
         scores['held_change_removed_true'] = removed * before / (before - floor)
     if follow_up and dg.ambiguity and case.category != 'control':
-        scores['follow_up'] = follow_up_ambiguity(case, calibration, dg, runs, train,
+        scores['follow_up'] = follow_up_ambiguity(case, calibration, dg, runs,
                                                   options=options, bag_dir=bag_dir)
     return CaseResult(case, dg.verdict, dg.selected_names(),
                       dg.selected_names()[0] if dg.selected else None, scores,
@@ -1241,7 +1243,7 @@ def run_other_case(case: Case, calibration: Calibration, *,
 
 
 def follow_up_ambiguity(case: Case, calibration: Calibration, dg: Diagnosis,
-                        runs: Sequence[BenchRun], train: Sequence[str], *,
+                        runs: Sequence[BenchRun], *,
                         options: DiagnosisOptions | None = None,
                         bag_dir: str | Path | None = None) -> dict[str, Any]:
     """What the lab does with an ambiguity set: run the experiment the report proposes.
