@@ -143,12 +143,12 @@ class PlantSimNode(Node):
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._sampling_error: BaseException | None = None
-        # the sampling thread's failure is raised in the executor, so the process ends
-        self._sampling_failed = self.create_guard_condition(self._raise_sampling_error)
         if self.lockstep:
             self.create_timer(0.02, self._kick, clock=wall)
         else:
             self._max_catch_up = values['max_catch_up_periods']
+            # the sampling thread's failure is raised in the executor, so the process ends
+            self._sampling_failed = self.create_guard_condition(self._raise_sampling_error)
             self._rt_priority = values['realtime_priority']
             if values['cpu'] >= 0:
                 os.sched_setaffinity(0, {values['cpu']})
