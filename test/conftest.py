@@ -56,4 +56,4 @@ def pytest_runtest_logreport(report):
     terminal.write_line(report.longreprtext)
     for name, content in report.sections:
         terminal.write_sep('.', name)
-        terminal.write_line(content[-4000:])  # the end of a long capture: the failure's
+        terminal.write_line(content[-4000:])  # a long capture's end holds the failure
