@@ -34,9 +34,8 @@ from typing import Any
 from rosbags.interfaces import Connection
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, WriterError
 
-from sea_msgs_py import contract
+from sea_msgs_py import cdr, contract
 
-from . import cdr_encode as cdr
 from .errors import BagError
 from .msgtypes import (
     CLOCK,
@@ -287,7 +286,7 @@ class BagRecorder:
         conn = self._connection(topic, JOINT_STATE)
         try:
             data = cdr.encode_joint_state(stamp_ns, names, position, velocity, effort, frame_id)
-        except BagError as exc:
+        except cdr.EncodeError as exc:
             raise BagError(f'topic {topic!r}: {exc}') from None
         except (TypeError, ValueError, struct.error) as exc:
             raise _bad_values(topic, exc) from None
@@ -313,7 +312,10 @@ class BagRecorder:
                     topic: str = contract.TOPIC_CLOCK) -> None:
         """Write a ``/clock`` tick at bag time ``stamp_ns`` (clock value: ``clock_ns``)."""
         conn = self._connection(topic, CLOCK)
-        data = cdr.encode_clock(stamp_ns if clock_ns is None else clock_ns)
+        try:
+            data = cdr.encode_clock(stamp_ns if clock_ns is None else clock_ns)
+        except cdr.EncodeError as exc:
+            raise BagError(f'topic {topic!r}: {exc}') from None
         self._write(conn, stamp_ns, data)
 
     def write_diagnostics(self, stamp_ns: int, statuses: Iterable[DiagnosticStatusTuple],
@@ -343,7 +345,10 @@ class BagRecorder:
                 level=level, name=str(name), message=str(message),
                 hardware_id=str(hardware_id),
                 values=[key_value(key=str(k), value=str(v)) for k, v in pairs]))
-        sec, nanosec = cdr.split_stamp(stamp_ns)
+        try:
+            sec, nanosec = cdr.split_stamp(stamp_ns)
+        except cdr.EncodeError as exc:
+            raise BagError(f'topic {topic!r}: {exc}') from None
         msg = types[DIAGNOSTIC_ARRAY](
             header=types['std_msgs/msg/Header'](
                 stamp=types['builtin_interfaces/msg/Time'](sec=sec, nanosec=nanosec),

@@ -7,7 +7,6 @@ import random
 import numpy as np
 import pytest
 
-from sea_bag import cdr_encode as enc
 from sea_bag.cdr_decode import decode, decode_reference
 from sea_bag.errors import BagError
 from sea_bag.mcap_index import FixedPayloads
@@ -19,6 +18,7 @@ from sea_bag.msgtypes import (
     WRENCH_STAMPED,
     typestore,
 )
+from sea_msgs_py import cdr as enc
 
 STORE = typestore()
 T = STORE.types
@@ -73,13 +73,6 @@ def test_encoders_match_rosbags_byte_for_byte():
         assert enc.encode_clock(stamp) == _ser(clock)
         text = _rand_text(rng, 300)
         assert enc.encode_string(text) == _ser(T[STRING](data=text))
-
-
-def test_encoder_input_errors_name_the_problem():
-    with pytest.raises(BagError, match='position has 2 values for 3 names'):
-        enc.encode_joint_state(0, ('a', 'b', 'c'), (1.0, 2.0))
-    with pytest.raises(BagError, match='int32 seconds'):
-        enc.encode_clock(2**31 * 10**9)
 
 
 def _assert_same(fast, ref):

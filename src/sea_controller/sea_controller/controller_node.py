@@ -16,7 +16,6 @@ read-only.  ``ros2 param describe`` shows each parameter's unit, range and flag.
 from __future__ import annotations
 
 import sys
-from array import array
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -25,7 +24,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 from sea_controller.law import CONTROLLER_SCHEMA, TorqueController
-from sea_msgs_py import contract, messages
+from sea_msgs_py import cdr, contract, messages
 from sea_msgs_py.cli import node_help, wants_help
 from sea_msgs_py.node import (
     CONTROL_QOS,
@@ -37,6 +36,8 @@ from sea_msgs_py.node import (
 )
 from sea_msgs_py.params import ParamSchema, ParamSpec
 from sea_msgs_py.stamped import StampedBuffer
+
+_MOTOR = (contract.JOINT_MOTOR,)
 
 NODE_SCHEMA = ParamSchema([
     *CONTROLLER_SCHEMA,
@@ -61,7 +62,6 @@ class TorqueControllerNode(Node):
         self._references_received = 0
         self._cmd_pub = self.create_publisher(JointState, contract.TOPIC_MOTOR_COMMAND,
                                               CONTROL_QOS)
-        self._cmd_msg = messages.make_motor_command(0, 0.0)  # reused: stamp and effort set
         self._diag_pub = self.create_publisher(
             DiagnosticArray, contract.TOPIC_DIAGNOSTICS, DIAGNOSTICS_QOS)
         self.create_subscription(WrenchStamped, contract.TOPIC_TORQUE_REFERENCE,
@@ -132,10 +132,8 @@ class TorqueControllerNode(Node):
         self._publish_command(stamp, command)
 
     def _publish_command(self, stamp: int, command_nm: float) -> None:
-        msg = self._cmd_msg
-        msg.header.stamp = messages.time_msg(stamp)
-        msg.effort = array('d', (command_nm,))
-        self._cmd_pub.publish(msg)
+        # CDR bytes as make_motor_command's message would serialise: 1 µs, not 10
+        self._cmd_pub.publish(cdr.encode_joint_state(stamp, _MOTOR, (), (), (command_nm,)))
 
     def _reconfigure(self, changes: dict[str, Any]) -> None:
         """Apply validated run-time changes (a ParameterError refuses them)."""

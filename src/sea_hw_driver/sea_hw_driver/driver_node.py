@@ -34,9 +34,7 @@ from __future__ import annotations
 import json
 import sys
 import time
-from array import array
 
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from rclpy.clock import Clock, ClockType
@@ -55,7 +53,7 @@ from sea_hw_driver.core import (
 )
 from sea_hw_driver.owner import UNKNOWN_NODE, CommandClaim
 from sea_hw_driver.timing import RealtimeDriver, Send
-from sea_msgs_py import contract, messages
+from sea_msgs_py import cdr, contract, messages
 from sea_msgs_py.cli import node_help, wants_help
 from sea_msgs_py.node import (
     CONTROL_QOS,
@@ -87,6 +85,9 @@ NODE_SCHEMA = ParamSchema([
               '/sea/motor/command', unit='s', lower=0.0, exclusive_lower=True),
 ], read_only=True)
 
+
+_ZERO3 = (0.0, 0.0, 0.0)
+_MOTOR = (contract.JOINT_MOTOR,)
 
 DEADLINE_PERIOD_REALTIME_S = 0.005
 """Period of the driver's deadline check in realtime mode (wall clock), s."""
@@ -127,6 +128,10 @@ class HardwareDriverNode(Node):
         self._pb_pub = pub(FluidPressure, contract.TOPIC_PRESSURE_B, CONTROL_QOS)
         self._current_pub = pub(JointState, contract.TOPIC_MOTOR_CURRENT, CONTROL_QOS)
         self._diag_pub = pub(DiagnosticArray, contract.TOPIC_DIAGNOSTICS, DIAGNOSTICS_QOS)
+        self._publish = [p.publish for p in (self._joint_pub, self._spring_pub,
+                                             self._load_cell_pub, self._pa_pub, self._pb_pub,
+                                             self._current_pub)]
+        self._raw_names = list(contract.RAW_SENSOR_CHANNELS)
         self.create_subscription(JointState, contract.TOPIC_RAW_SENSORS, self._on_raw,
                                  CONTROL_QOS)
         self._command_sub = self.create_subscription(
@@ -135,7 +140,6 @@ class HardwareDriverNode(Node):
                                  self._on_controller_description, EVENTS_QOS)
         self.create_service(Trigger, contract.SERVICE_DRIVER_RESET, self._on_reset)
         DescriptionPublisher(self, contract.TOPIC_DRIVER_DESCRIPTION).publish(values)
-        self._build_messages()
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         # realtime: the 5 ms resolution of the wall-time watchdog (20 ms by default);
         # lockstep has only the answer and sensor timeouts (0.25 s, 2 s) to watch, and
@@ -279,11 +283,9 @@ class HardwareDriverNode(Node):
                 f'({actuation.current_a:.3g} A, {actuation.setpoint_v:.3g} V): current limit '
                 f'or restart ramp ({self.core.saturated_total} clipped so far)',
                 throttle_duration_sec=5.0)
-        msg = self._raw_msg
-        msg.header.stamp = messages.time_msg(stamp)
-        msg.position = array('d', (actuation.setpoint_v, 1.0 if actuation.enable else 0.0,
-                                   delay_periods))
-        self._raw_pub.publish(msg)
+        self._raw_pub.publish(cdr.encode_joint_state(
+            stamp, contract.RAW_COMMAND_RECORD_CHANNELS,
+            (actuation.setpoint_v, 1.0 if actuation.enable else 0.0, float(delay_periods))))
         self._answered = (stamp, actuation)
         if stamp == self._pending_ns:
             self._pending_ns = None
@@ -348,51 +350,28 @@ class HardwareDriverNode(Node):
         self._report_faults()
 
     # -------------------------------------------------------- contract side
-    def _build_messages(self) -> None:
-        """The per-sample messages, built once; a sample sets only its stamp and values.
-
-        The six measurement messages share one ``Time`` object as their stamp, so one
-        assignment stamps them all (each is serialised when published).  Arrays are
-        handed over as ``array('d')``, which the generated setters take without a
-        per-element check.
-        """
-        self._raw_names = list(contract.RAW_SENSOR_CHANNELS)
-        self._raw_msg = messages.make_joint_state(0, contract.RAW_COMMAND_RECORD_CHANNELS)
-        self._stamp = Time()
-        self._joint_msg = messages.make_joint_state(0, contract.JOINT_NAMES)
-        self._spring_msg = messages.make_torque(0, 0.0, contract.FRAME_SPRING)
-        self._load_cell_msg = messages.make_torque(0, 0.0, contract.FRAME_LOAD_CELL)
-        self._pa_msg = messages.make_pressure(0, 0.0, 'line_a')
-        self._pb_msg = messages.make_pressure(0, 0.0, 'line_b')
-        self._current_msg = messages.make_joint_state(0, [contract.JOINT_MOTOR])
-        for msg in (self._joint_msg, self._spring_msg, self._load_cell_msg, self._pa_msg,
-                    self._pb_msg, self._current_msg):
-            msg.header.stamp = self._stamp
-
     def _publish_measurement(self, stamp: int, m: Measurement) -> None:
-        act = self.core.last_actuation
-        sec, nanosec = divmod(stamp, messages.NS_PER_S)
-        self._stamp.sec, self._stamp.nanosec = sec, nanosec
-        joint = self._joint_msg
-        joint.position = array('d', (m.motor_angle_rad, m.actuator_angle_rad,
-                                     m.output_angle_rad))
-        joint.velocity = array('d', (m.motor_velocity_rad_s, m.actuator_velocity_rad_s,
-                                     m.output_velocity_rad_s))
-        joint.effort = array('d', (act.motor_torque_nm, m.spring_torque_nm,
-                                   m.load_cell_torque_nm))
-        self._joint_pub.publish(joint)
-        self._spring_msg.wrench.torque.z = float(m.spring_torque_nm)
-        self._spring_pub.publish(self._spring_msg)
-        wrench = self._load_cell_msg.wrench
-        wrench.torque.z = float(m.load_cell_torque_nm)
-        wrench.force.y = float(m.load_cell_force_n)
-        self._load_cell_pub.publish(self._load_cell_msg)
-        self._pa_msg.fluid_pressure = float(m.pressure_a_pa)
-        self._pa_pub.publish(self._pa_msg)
-        self._pb_msg.fluid_pressure = float(m.pressure_b_pa)
-        self._pb_pub.publish(self._pb_msg)
-        self._current_msg.effort = array('d', (m.motor_current_a,))
-        self._current_pub.publish(self._current_msg)
+        """The six contract topics of one sample, handed to rclpy as CDR bytes.
+
+        Packed by :mod:`sea_msgs_py.cdr` (about 1 µs each) instead of converted from
+        message objects by rclpy (7-15 µs each): seven publications a period
+        (``docs/real-bench.md``, sixth round).
+        """
+        publish = self._publish
+        publish[0](cdr.encode_joint_state(
+            stamp, contract.JOINT_NAMES,
+            (m.motor_angle_rad, m.actuator_angle_rad, m.output_angle_rad),
+            (m.motor_velocity_rad_s, m.actuator_velocity_rad_s, m.output_velocity_rad_s),
+            (self.core.last_actuation.motor_torque_nm, m.spring_torque_nm,
+             m.load_cell_torque_nm)))
+        publish[1](cdr.encode_wrench_stamped(stamp, _ZERO3, (0.0, 0.0, m.spring_torque_nm),
+                                             contract.FRAME_SPRING))
+        publish[2](cdr.encode_wrench_stamped(
+            stamp, (0.0, m.load_cell_force_n, 0.0), (0.0, 0.0, m.load_cell_torque_nm),
+            contract.FRAME_LOAD_CELL))
+        publish[3](cdr.encode_fluid_pressure(stamp, m.pressure_a_pa, 0.0, 'line_a'))
+        publish[4](cdr.encode_fluid_pressure(stamp, m.pressure_b_pa, 0.0, 'line_b'))
+        publish[5](cdr.encode_joint_state(stamp, _MOTOR, (), (), (m.motor_current_a,)))
 
     # --------------------------------------------------------------- admin
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response

@@ -18,8 +18,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
 
 from sea_msgs_py import contract
-
-NS_PER_S = 1_000_000_000
+from sea_msgs_py.cdr import NS_PER_S
 
 
 def time_msg(stamp_ns: int) -> Time:

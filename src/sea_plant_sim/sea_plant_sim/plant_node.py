@@ -40,9 +40,7 @@ import os
 import sys
 import threading
 import time
-from array import array
 
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from rclpy.clock import Clock as RosClock
@@ -51,7 +49,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from sea_msgs_py import contract, messages
+from sea_msgs_py import cdr, contract, messages
 from sea_msgs_py.cli import node_help, wants_help
 from sea_msgs_py.node import (
     CLOCK_QOS,
@@ -136,7 +134,6 @@ class PlantSimNode(Node):
                                  self._on_external_torque, CONTROL_QOS)
         self.create_subscription(WrenchStamped, contract.TOPIC_GROUND_REACTION,
                                  self._on_ground_reaction, CONTROL_QOS)
-        self._build_messages()
         wall = RosClock(clock_type=ClockType.STEADY_TIME)
         self.schedule: DeadlineSchedule | None = None
         self.answers = AnswerStats(self.period_ns)
@@ -297,28 +294,20 @@ class PlantSimNode(Node):
         self._last_advance = time.monotonic()
         self._publish()
 
-    def _build_messages(self) -> None:
-        """The per-period messages, built once, sharing one ``Time`` as their stamp.
-
-        Only the thread that publishes samples (the executor's in lockstep, the
-        sampling thread in realtime) touches them; each is serialised when published.
-        """
-        self._stamp = Time()
-        self._clock_msg = messages.make_clock(0)
-        self._clock_msg.clock = self._stamp
-        self._raw_msg = messages.make_joint_state(0, contract.RAW_SENSOR_CHANNELS)
-        self._truth_msg = messages.make_joint_state(0, contract.PLANT_TRUTH_NAMES)
-        self._raw_msg.header.stamp = self._truth_msg.header.stamp = self._stamp
-
     def _publish(self) -> None:
-        self._stamp.sec, self._stamp.nanosec = divmod(self._stamp_ns(), messages.NS_PER_S)
+        """One period's samples, handed to rclpy as CDR bytes (:mod:`sea_msgs_py.cdr`).
+
+        Only the thread that publishes samples (the executor's in lockstep, the sampling
+        thread in realtime) calls this.
+        """
+        stamp = self._stamp_ns()
         if self.lockstep:
-            self._clock_pub.publish(self._clock_msg)
-        self._raw_msg.position = array('d', self._sample)
-        self._raw_pub.publish(self._raw_msg)
+            self._clock_pub.publish(cdr.encode_clock(stamp))
+        self._raw_pub.publish(cdr.encode_joint_state(stamp, contract.RAW_SENSOR_CHANNELS,
+                                                    self._sample))
         if self.publish_truth:
-            self._truth_msg.position = array('d', self.plant.truth_vector().tobytes())
-            self._truth_pub.publish(self._truth_msg)
+            self._truth_pub.publish(cdr.encode_joint_state(
+                stamp, contract.PLANT_TRUTH_NAMES, self.plant.truth_vector().tolist()))
 
 
 def _tighten_timer_slack() -> None:

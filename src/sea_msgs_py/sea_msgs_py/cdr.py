@@ -1,12 +1,16 @@
 """Fast CDR encoders for the contract's fixed-shape messages.
 
-Building a rosbags message object and serialising it costs ~14 us per
-message; packing the same bytes with a cached :class:`struct.Struct` costs
-well under 1 us, which keeps a 1 kHz x 15-topic recording cheap.  The layouts
-follow the ROS 2 CDR rules (little endian, 4-byte encapsulation header,
-alignment counted from the end of that header, strings NUL-terminated with a
-length that includes the NUL, no element padding for empty sequences); the
-tests check every encoder byte for byte against ``typestore.serialize_cdr``.
+The wire bytes of the control-rate messages, for the nodes that publish them
+(``Publisher.publish`` takes bytes as they are) and for the bag writer.  rclpy
+converts every field of a message object to C and serialises it on each
+publish (7-15 µs for a WrenchStamped or a JointState here), and a rosbags
+message object costs about 14 µs to build and serialise; packing the same bytes
+with a cached :class:`struct.Struct` costs 0.4-1.3 µs.  The layouts follow the
+ROS 2 CDR rules (little endian, 4-byte encapsulation header, alignment counted
+from the end of that header, strings NUL-terminated with a length that includes
+the NUL, no element padding for empty sequences); the tests check every encoder
+byte for byte against rclpy's serialiser, and the bag's tests against rosbags'.
+No rclpy import: plain Python.
 """
 
 from __future__ import annotations
@@ -15,7 +19,10 @@ import struct
 from collections.abc import Sequence
 from functools import lru_cache
 
-from .errors import BagError
+
+class EncodeError(ValueError):
+    """Values that the message cannot carry; the message names the problem."""
+
 
 ENCAPSULATION_LE = b'\x00\x01\x00\x00'
 NS_PER_S = 1_000_000_000
@@ -26,8 +33,8 @@ def split_stamp(stamp_ns: int) -> tuple[int, int]:
     """``(sec, nanosec)`` of a ``builtin_interfaces/Time`` from integer nanoseconds."""
     sec, nanosec = divmod(int(stamp_ns), NS_PER_S)
     if not -_INT32_MAX - 1 <= sec <= _INT32_MAX:
-        raise BagError(f'stamp_ns={stamp_ns}: outside the int32 seconds range of '
-                       'builtin_interfaces/Time')
+        raise EncodeError(f'stamp_ns={stamp_ns}: outside the int32 seconds range of '
+                          'builtin_interfaces/Time')
     return sec, nanosec
 
 
@@ -109,8 +116,8 @@ def encode_joint_state(stamp_ns: int, names: Sequence[str], position: Sequence[f
     n_names = len(names)
     for label, values in (('position', position), ('velocity', velocity), ('effort', effort)):
         if len(values) not in (0, n_names):
-            raise BagError(f'joint state: {label} has {len(values)} values for {n_names} '
-                           'names (must be 0 or one per name)')
+            raise EncodeError(f'joint state: {label} has {len(values)} values for {n_names} '
+                              'names (must be 0 or one per name)')
     layout, prefix = _joint_state_layout(frame_id, names, len(position), len(velocity),
                                          len(effort))
     sec, nanosec = split_stamp(stamp_ns)

@@ -1,0 +1,71 @@
+"""The CDR encoders write what rclpy writes, so a node may publish their bytes as they are.
+
+rclpy's own bytes cannot be the reference byte for byte: Fast CDR leaves the alignment
+padding uninitialised and hands out a buffer rounded up past the message's end.  So
+every field is read back through rclpy's deserialiser (the bag's tests compare the bytes
+with rosbags').
+"""
+
+from __future__ import annotations
+
+import random
+
+import pytest
+from rclpy.serialization import deserialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from sea_msgs_py import cdr, contract, messages
+
+
+def _text(rng: random.Random, n_max: int) -> str:
+    return ''.join(rng.choice('ab_9é') for _ in range(rng.randrange(n_max + 1)))
+
+
+def _same(data: bytes, msg) -> bool:
+    return deserialize_message(data, type(msg)) == msg
+
+
+def test_encoders_match_rclpy():
+    rng = random.Random(11)
+    for _ in range(300):
+        stamp = rng.randrange(0, 2**31 * 10**9)
+        frame = _text(rng, 11)
+        force = [rng.uniform(-1e3, 1e3) for _ in range(3)]
+        torque = [rng.uniform(-1e3, 1e3) for _ in range(3)]
+        msg = messages.make_torque(stamp, torque[2], frame, tuple(force))
+        msg.wrench.torque.x, msg.wrench.torque.y = torque[:2]
+        assert _same(cdr.encode_wrench_stamped(stamp, force, torque, frame), msg)
+        pressure = messages.make_pressure(stamp, force[0], frame)
+        assert _same(cdr.encode_fluid_pressure(stamp, force[0], 0.0, frame), pressure)
+        names = [_text(rng, 8) for _ in range(rng.randrange(6))]
+        arrays = [[rng.uniform(-9, 9) for _ in names] if rng.random() < 0.7 else []
+                  for _ in range(3)]
+        joint = messages.make_joint_state(stamp, names, *arrays)
+        assert _same(cdr.encode_joint_state(stamp, names, *arrays), joint)
+        assert _same(cdr.encode_clock(stamp), messages.make_clock(stamp))
+
+
+def test_the_contracts_per_period_messages_read_back_as_sent():
+    """What the driver and the plant publish every period, read by a subscriber."""
+    values = [0.1 * k - 0.3 for k in range(len(contract.PLANT_TRUTH_NAMES))]
+    stamp = 1_234_567_890_123
+    truth = deserialize_message(
+        cdr.encode_joint_state(stamp, contract.PLANT_TRUTH_NAMES, values), JointState)
+    assert list(truth.name) == list(contract.PLANT_TRUTH_NAMES)
+    assert list(truth.position) == values and len(truth.velocity) == 0
+    assert messages.stamp_ns(truth.header.stamp) == stamp
+    raw = deserialize_message(
+        cdr.encode_joint_state(stamp, contract.RAW_SENSOR_CHANNELS,
+                               values[:len(contract.RAW_SENSOR_CHANNELS)]), JointState)
+    assert messages.read_raw(raw, list(reversed(contract.RAW_SENSOR_CHANNELS))) == \
+        list(reversed(values[:len(contract.RAW_SENSOR_CHANNELS)]))
+    clock = deserialize_message(cdr.encode_clock(stamp), Clock)
+    assert messages.stamp_ns(clock.clock) == stamp
+
+
+def test_encoder_input_errors_name_the_problem():
+    with pytest.raises(cdr.EncodeError, match='position has 2 values for 3 names'):
+        cdr.encode_joint_state(0, ('a', 'b', 'c'), (1.0, 2.0))
+    with pytest.raises(cdr.EncodeError, match='int32 seconds'):
+        cdr.encode_clock(2**31 * 10**9)
