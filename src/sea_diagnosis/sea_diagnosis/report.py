@@ -144,12 +144,14 @@ def diagnosis_markdown(dg: Diagnosis, figures: Sequence[str] = ()) -> str:
                 md += [f'  - separating experiment **{e["experiment"]}** '
                        f'({", ".join(e["separates"])}): {e["why"]}. Run: `{e["command"]}` '
                        f'with parameters {e["params"]}.']
-        # fitted on all that is known, judged on the experiment that tells them apart
+        # fitted on all that is known, judged on the experiment that tells them apart, in
+        # the band the floor was measured in (as the validation harness does)
         indices = ' '.join(str(i) for i in range(len(dg.runs)))
+        band_hz = mvh['analysis_band_hz'] if mvh is not None else dg.f_c_hz
         md += ['', 'Then diagnose again with the new bag after these, fitted on these and '
                f'judged on the new one: `diagnose BAGS... NEW_BAG --model {dg.model} '
-               f'--train {indices} --band {dg.f_c_hz:g}` (the bags in the order given here; '
-               'the band of this diagnosis, so that its floor compares alike).']
+               f'--train {indices} --band {band_hz:g}` (the bags in the order given here'
+               '; the band the floor was measured in, so that it compares alike).']
         md += ['']
     if dg.detection_limits:
         md += ['## What these runs could have seen', '',
