@@ -21,6 +21,7 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 from sea_controller.law import CONTROLLER_SCHEMA, TorqueController
@@ -38,6 +39,17 @@ from sea_msgs_py.params import ParamSchema, ParamSpec
 from sea_msgs_py.stamped import StampedBuffer
 
 _MOTOR = (contract.JOINT_MOTOR,)
+
+
+def _torque_of(data: bytes, frame_id: str) -> tuple[int, float]:
+    """``(stamp_ns, torque about z)`` of a WrenchStamped taken as bytes: its fixed layout
+    read by :mod:`sea_msgs_py.cdr` (1 µs, where rclpy takes a message object in about
+    30 µs), any other frame read in full."""
+    fast = cdr.decode_wrench_stamped(data, frame_id)
+    if fast is not None:
+        return fast[0], fast[2][2]
+    msg = deserialize_message(data, WrenchStamped)
+    return messages.stamp_ns(msg.header.stamp), messages.read_torque(msg)
 
 NODE_SCHEMA = ParamSchema([
     *CONTROLLER_SCHEMA,
@@ -64,8 +76,9 @@ class TorqueControllerNode(Node):
                                               CONTROL_QOS)
         self._diag_pub = self.create_publisher(
             DiagnosticArray, contract.TOPIC_DIAGNOSTICS, DIAGNOSTICS_QOS)
+        # per-period inputs taken as bytes, read by sea_msgs_py.cdr (_torque_of)
         self.create_subscription(WrenchStamped, contract.TOPIC_TORQUE_REFERENCE,
-                                 self._on_reference, CONTROL_QOS)
+                                 self._on_reference, CONTROL_QOS, raw=True)
         # only the inputs the law in force reads: every subscription costs one
         # executor pass per control period (see docs/real-bench.md)
         self._feedback_sub = None
@@ -81,8 +94,8 @@ class TorqueControllerNode(Node):
             f"mode {values['mode']} feedback {values['feedback']}")
 
     # ------------------------------------------------------------ callbacks
-    def _on_reference(self, msg: WrenchStamped) -> None:
-        self._references.push(messages.stamp_ns(msg.header.stamp), messages.read_torque(msg))
+    def _on_reference(self, data: bytes) -> None:
+        self._references.push(*_torque_of(data, contract.FRAME_OUTPUT))
         self._references_received += 1
 
     def _on_joint_states(self, msg: JointState) -> None:
@@ -97,10 +110,13 @@ class TorqueControllerNode(Node):
         if source != self._feedback_source:
             if self._feedback_sub is not None:
                 self.destroy_subscription(self._feedback_sub)
-            topic = {'spring': contract.TOPIC_SPRING_WRENCH,
-                     'load_cell': contract.TOPIC_LOAD_CELL_WRENCH}[source]
+            topic, frame = {'spring': (contract.TOPIC_SPRING_WRENCH, contract.FRAME_SPRING),
+                            'load_cell': (contract.TOPIC_LOAD_CELL_WRENCH,
+                                          contract.FRAME_LOAD_CELL)}[source]
             self._feedback_sub = self.create_subscription(
-                WrenchStamped, topic, lambda m: self._on_feedback(source, m), CONTROL_QOS)
+                WrenchStamped, topic,
+                lambda data: self._on_feedback(source, *_torque_of(data, frame)),
+                CONTROL_QOS, raw=True)
             self._feedback_source = source
         needs_joints = cfg['mode'] == 'patient_in_control' and cfg['gravity_compensation']
         if needs_joints and self._joints_sub is None:
@@ -113,10 +129,9 @@ class TorqueControllerNode(Node):
     def _describe(self) -> None:
         self._description.publish({**self.law.config, 'enabled': self.enabled})
 
-    def _on_feedback(self, source: str, msg: WrenchStamped) -> None:
+    def _on_feedback(self, source: str, stamp: int, torque_nm: float) -> None:
         if source != self.law.config['feedback'] or not self.enabled:
             return
-        stamp = messages.stamp_ns(msg.header.stamp)
         if self._last_stamp_ns is not None and stamp <= self._last_stamp_ns:
             if stamp == self._last_stamp_ns:  # a re-sent sample: answer it again
                 self._publish_command(stamp, self.law.last_command_nm)
@@ -126,7 +141,7 @@ class TorqueControllerNode(Node):
         else:
             dt_s = (stamp - self._last_stamp_ns) * 1e-9
         self._last_stamp_ns = stamp
-        command = self.law.update(self._references.at(stamp), messages.read_torque(msg), dt_s,
+        command = self.law.update(self._references.at(stamp), torque_nm, dt_s,
                                   self._output_angle_rad)
         self._updates += 1
         self._publish_command(stamp, command)

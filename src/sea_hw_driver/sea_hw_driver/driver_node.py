@@ -39,6 +39,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import FluidPressure, JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -132,10 +133,12 @@ class HardwareDriverNode(Node):
                                              self._load_cell_pub, self._pa_pub, self._pb_pub,
                                              self._current_pub)]
         self._raw_names = list(contract.RAW_SENSOR_CHANNELS)
+        # taken as bytes and read by sea_msgs_py.cdr (1 µs, not rclpy's 25-35 µs for a
+        # message object); a sample or command of another layout is read in full
         self.create_subscription(JointState, contract.TOPIC_RAW_SENSORS, self._on_raw,
-                                 CONTROL_QOS)
+                                 CONTROL_QOS, raw=True)
         self._command_sub = self.create_subscription(
-            JointState, contract.TOPIC_MOTOR_COMMAND, self._on_command, CONTROL_QOS)
+            JointState, contract.TOPIC_MOTOR_COMMAND, self._on_command, CONTROL_QOS, raw=True)
         self.create_subscription(String, contract.TOPIC_CONTROLLER_DESCRIPTION,
                                  self._on_controller_description, EVENTS_QOS)
         self.create_service(Trigger, contract.SERVICE_DRIVER_RESET, self._on_reset)
@@ -152,16 +155,22 @@ class HardwareDriverNode(Node):
         self.create_timer(values['graph_check_s'], self._check_writers, clock=wall)
 
     # ------------------------------------------------------------ raw side
-    def _on_raw(self, msg: JointState) -> None:
-        stamp = messages.stamp_ns(msg.header.stamp)
+    def _on_raw(self, data: bytes) -> None:
+        fast = cdr.decode_joint_state(data, contract.RAW_SENSOR_CHANNELS, len(self._raw_names))
+        if fast is not None:  # the contract's channels in its order
+            stamp, raw, problem = fast[0], list(fast[1]), None
+        else:
+            msg = deserialize_message(data, JointState)
+            stamp = messages.stamp_ns(msg.header.stamp)
+            raw, problem = self._parse_sample(msg)
         now = time.monotonic()
         self._last_sample_wall = now
         if self._latest_sample_ns is None or stamp > self._latest_sample_ns:
             self._latest_sample_ns = stamp
         if self.realtime:
-            self._on_raw_realtime(msg, stamp, now)
+            self._on_raw_realtime(raw, problem, stamp, now)
         else:
-            self._on_raw_lockstep(msg, stamp)
+            self._on_raw_lockstep(raw, problem, stamp)
         self._report_faults()
 
     def _parse_sample(self, msg: JointState) -> tuple[list[float], str | None]:
@@ -181,11 +190,7 @@ class HardwareDriverNode(Node):
                                     throttle_duration_sec=1.0)
         return raw, problem
 
-    def _read_sample(self, msg: JointState, stamp: int) -> None:
-        raw, problem = self._parse_sample(msg)
-        self._publish_measurement(stamp, self.core.process_sample(raw, stamp * 1e-9, problem))
-
-    def _on_raw_lockstep(self, msg: JointState, stamp: int) -> None:
+    def _on_raw_lockstep(self, raw: list[float], problem: str | None, stamp: int) -> None:
         """Lockstep: every sample gets exactly one answer with its stamp; the bench waits."""
         if self._answered is not None and stamp == self._answered[0]:
             self._send(stamp, self._answered[1])  # a re-sent sample: same answer
@@ -195,7 +200,7 @@ class HardwareDriverNode(Node):
         if self._pending_ns is not None:  # the previous sample was never answered
             self.missed_total += 1
             self._send(self._pending_ns, self.core.missed_period())
-        self._read_sample(msg, stamp)
+        self._publish_measurement(stamp, self.core.process_sample(raw, stamp * 1e-9, problem))
         if self._early.has(stamp):  # commanded ahead (open loop): apply, or observe
             self._send(stamp, self.core.command(self._early.at(stamp)))
         elif self.core.state is DriverState.FAULTED:
@@ -204,9 +209,9 @@ class HardwareDriverNode(Node):
             self._pending_ns = stamp
             self._pending_since = time.monotonic()
 
-    def _on_raw_realtime(self, msg: JointState, stamp: int, now: float) -> None:
+    def _on_raw_realtime(self, raw: list[float], problem: str | None, stamp: int,
+                         now: float) -> None:
         """Realtime: the bench samples on its own clock and holds the last set point."""
-        raw, problem = self._parse_sample(msg)
         if self.core.command_overdue(now):
             self._drain_commands()
         send = self.rt.on_sample(raw, stamp, now, problem)
@@ -214,13 +219,19 @@ class HardwareDriverNode(Node):
             self._publish_measurement(stamp, self.core.last)
         self._send_answer(send)
 
-    def _on_command(self, msg: JointState) -> None:
-        try:
-            torque = messages.read_motor_command(msg)
-        except ValueError as exc:
-            self.get_logger().error(f'bad motor command: {exc}', throttle_duration_sec=1.0)
-            return
-        stamp = messages.stamp_ns(msg.header.stamp)
+    def _on_command(self, data: bytes) -> None:
+        fast = cdr.decode_joint_state(data, _MOTOR, 0, 0, 1)
+        if fast is not None:  # the controller's and the sequencer's layout
+            stamp, torque = fast[0], fast[3][0]
+        else:
+            msg = deserialize_message(data, JointState)
+            try:
+                torque = messages.read_motor_command(msg)
+            except ValueError as exc:
+                self.get_logger().error(f'bad motor command: {exc}',
+                                        throttle_duration_sec=1.0)
+                return
+            stamp = messages.stamp_ns(msg.header.stamp)
         ahead = self._latest_sample_ns is None or stamp > self._latest_sample_ns
         if self.claim.observe(stamp, torque, ahead):  # message-level second source
             if self.claim.conflict is not None:

@@ -38,41 +38,45 @@ def split_stamp(stamp_ns: int) -> tuple[int, int]:
     return sec, nanosec
 
 
-def _string_blob(text: str, pos: int) -> tuple[bytes, int]:
-    """CDR bytes of a string whose length field is due at body offset ``pos``."""
+def _string_blob(text: str, pos: int) -> tuple[bytes, int, tuple[int, int]]:
+    """CDR bytes of a string whose length field is due at body offset ``pos``, the offset
+    after it, and where its length and characters lie within the bytes (not the padding
+    before them, which a serialiser may leave uninitialised)."""
     data = text.encode() + b'\x00'
     pad = (-pos) % 4
     blob = b'\x00' * pad + struct.pack('<I', len(data)) + data
-    return blob, pos + len(blob)
-
-
-def _header_blob(frame_id: str) -> tuple[bytes, int]:
-    """Frame-id bytes of a ``std_msgs/Header`` (they follow the 8-byte stamp)."""
-    return _string_blob(frame_id, 8)
+    return blob, pos + len(blob), (pad, len(blob))
 
 
 @lru_cache(maxsize=1024)
-def _wrench_layout(frame_id: str) -> tuple[struct.Struct, bytes]:
-    blob, pos = _header_blob(frame_id)
-    return struct.Struct(f'<4siI{len(blob)}s{(-pos) % 8}x6d'), blob
+def _wrench_layout(frame_id: str) -> tuple[struct.Struct, bytes, tuple[tuple[int, int], ...]]:
+    blob, pos, frame = _string_blob(frame_id, 8)  # the frame follows the 8-byte stamp
+    return struct.Struct(f'<4siI{len(blob)}s{(-pos) % 8}x6d'), blob, (frame,)
 
 
 @lru_cache(maxsize=1024)
 def _pressure_layout(frame_id: str) -> tuple[struct.Struct, bytes]:
-    blob, pos = _header_blob(frame_id)
+    blob, pos, _ = _string_blob(frame_id, 8)
     return struct.Struct(f'<4siI{len(blob)}s{(-pos) % 8}x2d'), blob
 
 
 @lru_cache(maxsize=1024)
 def _joint_state_layout(frame_id: str, names: tuple[str, ...], n_position: int,
-                        n_velocity: int, n_effort: int) -> tuple[struct.Struct, bytes]:
-    blob, pos = _header_blob(frame_id)
+                        n_velocity: int, n_effort: int
+                        ) -> tuple[struct.Struct, bytes, tuple[tuple[int, int], ...]]:
+    """The message's struct, the bytes of its frame and names (the prefix), and the
+    slices of the prefix that carry them (its padding left out)."""
+    blob, pos, frame = _string_blob(frame_id, 8)
     pad = (-pos) % 4
+    segments = [frame, (len(blob) + pad, len(blob) + pad + 4)]
     parts = [blob, b'\x00' * pad, struct.pack('<I', len(names))]
     pos += pad + 4
+    size = len(blob) + pad + 4
     for name in names:
-        sblob, pos = _string_blob(name, pos)
+        sblob, pos, (a, b) = _string_blob(name, pos)
+        segments.append((size + a, size + b))
         parts.append(sblob)
+        size += len(sblob)
     prefix = b''.join(parts)
     fmt = [f'<4siI{len(prefix)}s']
     for count in (n_position, n_velocity, n_effort):
@@ -83,13 +87,13 @@ def _joint_state_layout(frame_id: str, names: tuple[str, ...], n_position: int,
             pad = (-pos) % 8
             fmt.append(f'{pad}x{count}d')
             pos += pad + 8 * count
-    return struct.Struct(''.join(fmt)), prefix
+    return struct.Struct(''.join(fmt)), prefix, tuple(segments)
 
 
 def encode_wrench_stamped(stamp_ns: int, force_xyz: Sequence[float],
                           torque_xyz: Sequence[float], frame_id: str = '') -> bytes:
     """CDR of ``geometry_msgs/WrenchStamped`` (force N, torque N·m)."""
-    layout, blob = _wrench_layout(frame_id)
+    layout, blob, _ = _wrench_layout(frame_id)
     sec, nanosec = split_stamp(stamp_ns)
     fx, fy, fz = force_xyz
     tx, ty, tz = torque_xyz
@@ -118,11 +122,57 @@ def encode_joint_state(stamp_ns: int, names: Sequence[str], position: Sequence[f
         if len(values) not in (0, n_names):
             raise EncodeError(f'joint state: {label} has {len(values)} values for {n_names} '
                               'names (must be 0 or one per name)')
-    layout, prefix = _joint_state_layout(frame_id, names, len(position), len(velocity),
-                                         len(effort))
+    layout, prefix, _ = _joint_state_layout(frame_id, names, len(position), len(velocity),
+                                            len(effort))
     sec, nanosec = split_stamp(stamp_ns)
     return layout.pack(ENCAPSULATION_LE, sec, nanosec, prefix, len(position), *position,
                        len(velocity), *velocity, len(effort), *effort)
+
+
+# ---------------------------------------------------------------------- decoders
+# The other way, for a node that takes its control-rate messages as bytes (a raw
+# subscription): about 1 µs against rclpy's 25-35 µs for taking a message object.  Only
+# the layout the caller expects is read; anything else gives None, and the caller
+# deserialises the message the general way.
+
+
+def _same_prefix(data: bytes, prefix: bytes, segments: tuple[tuple[int, int], ...]) -> bool:
+    """Whether ``data`` carries ``prefix`` after its stamp (the padding not compared)."""
+    return all(data[12 + a:12 + b] == prefix[a:b] for a, b in segments)
+
+
+def decode_joint_state(data: bytes, names: Sequence[str], n_position: int = 0,
+                       n_velocity: int = 0, n_effort: int = 0, frame_id: str = ''
+                       ) -> tuple[int, tuple[float, ...], tuple[float, ...],
+                                  tuple[float, ...]] | None:
+    """``(stamp_ns, position, velocity, effort)`` of a little-endian CDR
+    ``sensor_msgs/JointState`` with exactly these names (in this order), array lengths
+    and frame; None for any other message, which the caller then reads in full."""
+    layout, prefix, segments = _joint_state_layout(frame_id, tuple(names), n_position,
+                                                   n_velocity, n_effort)
+    if (len(data) < layout.size or data[:2] != ENCAPSULATION_LE[:2]
+            or not _same_prefix(data, prefix, segments)):
+        return None
+    values = layout.unpack_from(data)
+    arrays, i = [], 4  # after the encapsulation, the stamp and the prefix
+    for n in (n_position, n_velocity, n_effort):
+        if values[i] != n:
+            return None
+        arrays.append(values[i + 1:i + 1 + n])
+        i += 1 + n
+    return values[1] * NS_PER_S + values[2], arrays[0], arrays[1], arrays[2]
+
+
+def decode_wrench_stamped(data: bytes, frame_id: str = ''
+                          ) -> tuple[int, tuple[float, ...], tuple[float, ...]] | None:
+    """``(stamp_ns, force_xyz, torque_xyz)`` of a little-endian CDR
+    ``geometry_msgs/WrenchStamped`` in this frame; None for any other message."""
+    layout, blob, segments = _wrench_layout(frame_id)
+    if (len(data) < layout.size or data[:2] != ENCAPSULATION_LE[:2]
+            or not _same_prefix(data, blob, segments)):
+        return None
+    values = layout.unpack_from(data)
+    return values[1] * NS_PER_S + values[2], values[4:7], values[7:10]
 
 
 def encode_clock(stamp_ns: int) -> bytes:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import random
 
 import pytest
-from rclpy.serialization import deserialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
@@ -69,3 +69,36 @@ def test_encoder_input_errors_name_the_problem():
         cdr.encode_joint_state(0, ('a', 'b', 'c'), (1.0, 2.0))
     with pytest.raises(cdr.EncodeError, match='int32 seconds'):
         cdr.encode_clock(2**31 * 10**9)
+
+
+def test_decoders_read_rclpys_bytes_and_refuse_another_layout():
+    """The decoders read what rclpy serialises, padding left uninitialised included, and
+    give None (the caller reads the message in full) for other names, order, lengths or
+    frame: a fast path never returns another message's values."""
+    rng = random.Random(5)
+    for _ in range(200):
+        stamp = rng.randrange(0, 2**31 * 10**9)
+        frame = _text(rng, 7)
+        names = [_text(rng, 8) for _ in range(rng.randrange(1, 6))]
+        arrays = [[rng.uniform(-9, 9) for _ in names] if rng.random() < 0.6 else []
+                  for _ in range(3)]
+        lengths = [len(a) for a in arrays]
+        for data in (serialize_message(messages.make_joint_state(stamp, names, *arrays)),
+                     cdr.encode_joint_state(stamp, names, *arrays)):
+            assert cdr.decode_joint_state(data, names, *lengths) == \
+                (stamp, *(tuple(a) for a in arrays))
+            assert cdr.decode_joint_state(data, names, *lengths, frame_id=frame or 'x') \
+                is None
+            assert cdr.decode_joint_state(data, [*names, 'extra'], *lengths) is None
+            if len(set(names)) > 1:
+                assert cdr.decode_joint_state(data, names[::-1], *lengths) is None
+            assert cdr.decode_joint_state(data, names, lengths[0] ^ len(names),
+                                          *lengths[1:]) is None
+        force = tuple(rng.uniform(-1e3, 1e3) for _ in range(3))
+        torque = tuple(rng.uniform(-1e3, 1e3) for _ in range(3))
+        msg = messages.make_torque(stamp, torque[2], frame, force)
+        msg.wrench.torque.x, msg.wrench.torque.y = torque[:2]
+        for data in (serialize_message(msg), cdr.encode_wrench_stamped(stamp, force, torque,
+                                                                       frame)):
+            assert cdr.decode_wrench_stamped(data, frame) == (stamp, force, torque)
+            assert cdr.decode_wrench_stamped(data, frame + 'x') is None

@@ -46,6 +46,7 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
@@ -128,8 +129,9 @@ class PlantSimNode(Node):
         self._truth_pub = self.create_publisher(JointState, contract.TOPIC_PLANT_TRUTH,
                                                 CONTROL_QOS)
         self._clock_pub = self.create_publisher(Clock, contract.TOPIC_CLOCK, CLOCK_QOS)
+        # taken as bytes, read by sea_msgs_py.cdr (1 µs, not rclpy's 25-35 µs)
         self.create_subscription(JointState, contract.TOPIC_RAW_COMMAND, self._on_command,
-                                 CONTROL_QOS)
+                                 CONTROL_QOS, raw=True)
         self.create_subscription(WrenchStamped, contract.TOPIC_EXTERNAL_TORQUE,
                                  self._on_external_torque, CONTROL_QOS)
         self.create_subscription(WrenchStamped, contract.TOPIC_GROUND_REACTION,
@@ -261,14 +263,20 @@ class PlantSimNode(Node):
         super().destroy_node()
 
     # --------------------------------------------------------- callbacks
-    def _on_command(self, msg: JointState) -> None:
-        try:
-            setpoint_v, enable = messages.read_raw(msg, contract.RAW_COMMAND_CHANNELS)
-        except ValueError as exc:
-            self.get_logger().error(f'bad raw command: {exc}')
-            return
+    def _on_command(self, data: bytes) -> None:
+        fast = cdr.decode_joint_state(data, contract.RAW_COMMAND_RECORD_CHANNELS,
+                                      len(contract.RAW_COMMAND_RECORD_CHANNELS))
+        if fast is not None:  # the driver's layout
+            stamp, (setpoint_v, enable, _) = fast[0], fast[1]
+        else:  # any other: the channels by name
+            msg = deserialize_message(data, JointState)
+            try:
+                setpoint_v, enable = messages.read_raw(msg, contract.RAW_COMMAND_CHANNELS)
+            except ValueError as exc:
+                self.get_logger().error(f'bad raw command: {exc}')
+                return
+            stamp = messages.stamp_ns(msg.header.stamp)
         self._setpoint_v, self._enable = setpoint_v, enable > 0.5
-        stamp = messages.stamp_ns(msg.header.stamp)
         if self.lockstep:
             if stamp == self._stamp_ns():
                 self._advance()
