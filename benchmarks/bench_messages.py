@@ -43,9 +43,6 @@ from sensor_msgs.msg import FluidPressure, JointState
 from sea_msgs_py import cdr, contract, messages
 from sea_msgs_py.node import CONTROL_QOS
 
-_ZERO3 = (0.0, 0.0, 0.0)
-_MOTOR = (contract.JOINT_MOTOR,)
-
 
 def _object_period(pubs: dict, node: str) -> Callable[[int, float], None]:
     """One period of ``node``'s publications from reused message objects."""
@@ -109,8 +106,7 @@ def _object_period(pubs: dict, node: str) -> Callable[[int, float], None]:
 
 def _bytes_period(pubs: dict, node: str) -> Callable[[int, float], None]:
     """One period of ``node``'s publications as CDR bytes (what the nodes do)."""
-    joint, wrench, fluid = (cdr.encode_joint_state, cdr.encode_wrench_stamped,
-                            cdr.encode_fluid_pressure)
+    joint, torque, fluid = cdr.encode_joint_state, cdr.encode_torque, cdr.encode_fluid_pressure
     if node == 'plant':
         n_raw, n_truth = len(contract.RAW_SENSOR_CHANNELS), len(contract.PLANT_TRUTH_NAMES)
 
@@ -123,18 +119,17 @@ def _bytes_period(pubs: dict, node: str) -> Callable[[int, float], None]:
         def period(stamp: int, x: float) -> None:
             pubs['joint'].publish(joint(stamp, contract.JOINT_NAMES, (x, x, x), (x, x, x),
                                         (x, x, x)))
-            pubs['spring'].publish(wrench(stamp, _ZERO3, (0.0, 0.0, x), contract.FRAME_SPRING))
-            pubs['load_cell'].publish(wrench(stamp, (0.0, x, 0.0), (0.0, 0.0, x),
-                                             contract.FRAME_LOAD_CELL))
+            pubs['spring'].publish(torque(stamp, x, contract.FRAME_SPRING))
+            pubs['load_cell'].publish(torque(stamp, x, contract.FRAME_LOAD_CELL, (0.0, x, 0.0)))
             pubs['pa'].publish(fluid(stamp, x, 0.0, 'line_a'))
             pubs['pb'].publish(fluid(stamp, x, 0.0, 'line_b'))
-            pubs['current'].publish(joint(stamp, _MOTOR, (), (), (x,)))
+            pubs['current'].publish(joint(stamp, (contract.JOINT_MOTOR,), (), (), (x,)))
             pubs['command'].publish(joint(stamp, contract.RAW_COMMAND_RECORD_CHANNELS,
                                           (x, 1.0, 0.0)))
         return period
 
     def period(stamp: int, x: float) -> None:
-        pubs['motor'].publish(joint(stamp, _MOTOR, (), (), (x,)))
+        pubs['motor'].publish(cdr.encode_motor_command(stamp, x))
     return period
 
 
@@ -151,27 +146,27 @@ TOPICS = {
 def _inputs() -> list[tuple[str, type, bytes, Callable, Callable]]:
     raw = cdr.encode_joint_state(5, contract.RAW_SENSOR_CHANNELS,
                                  [0.1] * len(contract.RAW_SENSOR_CHANNELS))
-    motor = cdr.encode_joint_state(5, _MOTOR, (), (), (0.2,))
+    motor = cdr.encode_motor_command(5, 0.2)
     command = cdr.encode_joint_state(5, contract.RAW_COMMAND_RECORD_CHANNELS, (1.0, 1.0, 0.0))
-    spring = cdr.encode_wrench_stamped(5, _ZERO3, (0.0, 0.0, 3.0), contract.FRAME_SPRING)
-    reference = cdr.encode_wrench_stamped(5, _ZERO3, (0.0, 0.0, 4.0), contract.FRAME_OUTPUT)
+    spring = cdr.encode_torque(5, 3.0, contract.FRAME_SPRING)
+    reference = cdr.encode_torque(5, 4.0)
     n_raw, n_cmd = len(contract.RAW_SENSOR_CHANNELS), len(contract.RAW_COMMAND_RECORD_CHANNELS)
     return [
         ('driver', JointState, raw,
          lambda d: cdr.decode_joint_state(d, contract.RAW_SENSOR_CHANNELS, n_raw),
          lambda m: (messages.stamp_ns(m.header.stamp), list(m.position))),
         ('driver', JointState, motor,
-         lambda d: cdr.decode_joint_state(d, _MOTOR, 0, 0, 1),
+         cdr.decode_motor_command,
          lambda m: (messages.stamp_ns(m.header.stamp), messages.read_motor_command(m))),
         ('plant', JointState, command,
          lambda d: cdr.decode_joint_state(d, contract.RAW_COMMAND_RECORD_CHANNELS, n_cmd),
          lambda m: (messages.stamp_ns(m.header.stamp),
                     messages.read_raw(m, contract.RAW_COMMAND_CHANNELS))),
         ('controller', WrenchStamped, spring,
-         lambda d: cdr.decode_wrench_stamped(d, contract.FRAME_SPRING),
+         lambda d: cdr.decode_torque(d, contract.FRAME_SPRING),
          lambda m: (messages.stamp_ns(m.header.stamp), messages.read_torque(m))),
         ('controller', WrenchStamped, reference,
-         lambda d: cdr.decode_wrench_stamped(d, contract.FRAME_OUTPUT),
+         cdr.decode_torque,
          lambda m: (messages.stamp_ns(m.header.stamp), messages.read_torque(m))),
     ]
 

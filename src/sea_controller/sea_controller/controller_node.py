@@ -38,16 +38,14 @@ from sea_msgs_py.node import (
 from sea_msgs_py.params import ParamSchema, ParamSpec
 from sea_msgs_py.stamped import StampedBuffer
 
-_MOTOR = (contract.JOINT_MOTOR,)
-
 
 def _torque_of(data: bytes, frame_id: str) -> tuple[int, float]:
     """``(stamp_ns, torque about z)`` of a WrenchStamped taken as bytes: its fixed layout
     read by :mod:`sea_msgs_py.cdr` (1 µs, where rclpy takes a message object in about
     30 µs), any other frame read in full."""
-    fast = cdr.decode_wrench_stamped(data, frame_id)
+    fast = cdr.decode_torque(data, frame_id)
     if fast is not None:
-        return fast[0], fast[2][2]
+        return fast
     msg = deserialize_message(data, WrenchStamped)
     return messages.stamp_ns(msg.header.stamp), messages.read_torque(msg)
 
@@ -148,7 +146,7 @@ class TorqueControllerNode(Node):
 
     def _publish_command(self, stamp: int, command_nm: float) -> None:
         # CDR bytes as make_motor_command's message would serialise: 1 µs, not 10
-        self._cmd_pub.publish(cdr.encode_joint_state(stamp, _MOTOR, (), (), (command_nm,)))
+        self._cmd_pub.publish(cdr.encode_motor_command(stamp, command_nm))
 
     def _reconfigure(self, changes: dict[str, Any]) -> None:
         """Apply validated run-time changes (a ParameterError refuses them)."""

@@ -62,8 +62,6 @@ from sea_msgs_py.cli import node_help, wants_help
 from sea_msgs_py.node import CONTROL_QOS, EVENTS_QOS, builtin, run_node_own_signals
 from sea_msgs_py.params import ParamSchema, ParamSpec
 
-_ZERO3 = (0.0, 0.0, 0.0)
-_MOTOR = (contract.JOINT_MOTOR,)
 _POSITIVE = dict(lower=0.0, exclusive_lower=True)
 NODE_SCHEMA = ParamSchema([
     ParamSpec('experiment', '', 'name of the experiment to run'),
@@ -265,21 +263,20 @@ class SequencerNode(Node):
         closed, pendulum = self.core.closed_loop, self.core.plan.output_mode == 'pendulum'
         # CDR bytes (sea_msgs_py.cdr), as the make_* messages would serialise: a plan
         # publishes one to three messages a period, ahead of the bench
-        wrench, joint = cdr.encode_wrench_stamped, cdr.encode_joint_state
-        frame = contract.FRAME_OUTPUT
+        torque = cdr.encode_torque
         stamps = inputs.stamps_ns.tolist()
         if closed:
             for stamp, ref in zip(stamps, inputs.reference_nm.tolist(), strict=True):
-                self._ref_pub.publish(wrench(stamp, _ZERO3, (0.0, 0.0, ref), frame))
+                self._ref_pub.publish(torque(stamp, ref))
         else:
             for stamp, cmd in zip(stamps, inputs.motor_command_nm.tolist(), strict=True):
-                self._cmd_pub.publish(joint(stamp, _MOTOR, (), (), (cmd,)))
+                self._cmd_pub.publish(cdr.encode_motor_command(stamp, cmd))
         if pendulum:
             for stamp, ext, h, v in zip(stamps, inputs.external_torque_nm.tolist(),
                                         inputs.grf_horizontal_n.tolist(),
                                         inputs.grf_vertical_n.tolist(), strict=True):
-                self._ext_pub.publish(wrench(stamp, _ZERO3, (0.0, 0.0, ext), frame))
-                self._grf_pub.publish(wrench(stamp, (h, v, 0.0), _ZERO3, frame))
+                self._ext_pub.publish(torque(stamp, ext))
+                self._grf_pub.publish(torque(stamp, 0.0, force_n=(h, v, 0.0)))
 
     def abort(self, reason: str) -> None:
         """Stop the run (Ctrl-C): zero the inputs, close the bag as aborted."""

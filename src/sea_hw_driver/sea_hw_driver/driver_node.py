@@ -87,9 +87,6 @@ NODE_SCHEMA = ParamSchema([
 ], read_only=True)
 
 
-_ZERO3 = (0.0, 0.0, 0.0)
-_MOTOR = (contract.JOINT_MOTOR,)
-
 DEADLINE_PERIOD_REALTIME_S = 0.005
 """Period of the driver's deadline check in realtime mode (wall clock), s."""
 
@@ -220,9 +217,9 @@ class HardwareDriverNode(Node):
         self._send_answer(send)
 
     def _on_command(self, data: bytes) -> None:
-        fast = cdr.decode_joint_state(data, _MOTOR, 0, 0, 1)
+        fast = cdr.decode_motor_command(data)
         if fast is not None:  # the controller's and the sequencer's layout
-            stamp, torque = fast[0], fast[3][0]
+            stamp, torque = fast
         else:
             msg = deserialize_message(data, JointState)
             try:
@@ -375,14 +372,13 @@ class HardwareDriverNode(Node):
             (m.motor_velocity_rad_s, m.actuator_velocity_rad_s, m.output_velocity_rad_s),
             (self.core.last_actuation.motor_torque_nm, m.spring_torque_nm,
              m.load_cell_torque_nm)))
-        publish[1](cdr.encode_wrench_stamped(stamp, _ZERO3, (0.0, 0.0, m.spring_torque_nm),
-                                             contract.FRAME_SPRING))
-        publish[2](cdr.encode_wrench_stamped(
-            stamp, (0.0, m.load_cell_force_n, 0.0), (0.0, 0.0, m.load_cell_torque_nm),
-            contract.FRAME_LOAD_CELL))
+        publish[1](cdr.encode_torque(stamp, m.spring_torque_nm, contract.FRAME_SPRING))
+        publish[2](cdr.encode_torque(stamp, m.load_cell_torque_nm, contract.FRAME_LOAD_CELL,
+                                     (0.0, m.load_cell_force_n, 0.0)))
         publish[3](cdr.encode_fluid_pressure(stamp, m.pressure_a_pa, 0.0, 'line_a'))
         publish[4](cdr.encode_fluid_pressure(stamp, m.pressure_b_pa, 0.0, 'line_b'))
-        publish[5](cdr.encode_joint_state(stamp, _MOTOR, (), (), (m.motor_current_a,)))
+        publish[5](cdr.encode_joint_state(stamp, (contract.JOINT_MOTOR,), (), (),
+                                          (m.motor_current_a,)))
 
     # --------------------------------------------------------------- admin
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response

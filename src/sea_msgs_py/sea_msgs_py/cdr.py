@@ -19,6 +19,8 @@ import struct
 from collections.abc import Sequence
 from functools import lru_cache
 
+from sea_msgs_py import contract
+
 
 class EncodeError(ValueError):
     """Values that the message cannot carry; the message names the problem."""
@@ -129,6 +131,23 @@ def encode_joint_state(stamp_ns: int, names: Sequence[str], position: Sequence[f
                        len(velocity), *velocity, len(effort), *effort)
 
 
+# The contract's own per-period messages, as messages.make_torque and
+# messages.make_motor_command build them
+_MOTOR = (contract.JOINT_MOTOR,)
+_ZERO3 = (0.0, 0.0, 0.0)
+
+
+def encode_torque(stamp_ns: int, torque_nm: float, frame_id: str = contract.FRAME_OUTPUT,
+                  force_n: Sequence[float] = _ZERO3) -> bytes:
+    """CDR of a torque about z (and optionally a force) as a ``WrenchStamped``."""
+    return encode_wrench_stamped(stamp_ns, force_n, (0.0, 0.0, torque_nm), frame_id)
+
+
+def encode_motor_command(stamp_ns: int, motor_torque_nm: float) -> bytes:
+    """CDR of the controller's command: joint ``motor``, effort = motor torque, N·m."""
+    return encode_joint_state(stamp_ns, _MOTOR, (), (), (motor_torque_nm,))
+
+
 # ---------------------------------------------------------------------- decoders
 # The other way, for a node that takes its control-rate messages as bytes (a raw
 # subscription): about 1 µs against rclpy's 25-35 µs for taking a message object.  Only
@@ -173,6 +192,20 @@ def decode_wrench_stamped(data: bytes, frame_id: str = ''
         return None
     values = layout.unpack_from(data)
     return values[1] * NS_PER_S + values[2], values[4:7], values[7:10]
+
+
+def decode_torque(data: bytes, frame_id: str = contract.FRAME_OUTPUT
+                  ) -> tuple[int, float] | None:
+    """``(stamp_ns, torque about z)`` of a ``WrenchStamped`` in this frame, or None."""
+    fast = decode_wrench_stamped(data, frame_id)
+    return None if fast is None else (fast[0], fast[2][2])
+
+
+def decode_motor_command(data: bytes) -> tuple[int, float] | None:
+    """``(stamp_ns, motor torque)`` of a command in :func:`encode_motor_command`'s layout,
+    or None."""
+    fast = decode_joint_state(data, _MOTOR, 0, 0, 1)
+    return None if fast is None else (fast[0], fast[3][0])
 
 
 def encode_clock(stamp_ns: int) -> bytes:

@@ -102,3 +102,19 @@ def test_decoders_read_rclpys_bytes_and_refuse_another_layout():
                                                                        frame)):
             assert cdr.decode_wrench_stamped(data, frame) == (stamp, force, torque)
             assert cdr.decode_wrench_stamped(data, frame + 'x') is None
+
+
+def test_the_contracts_torque_and_motor_command_as_the_message_helpers_build_them():
+    """encode_torque / encode_motor_command carry what make_torque / make_motor_command
+    build, and decode_torque / decode_motor_command read them back."""
+    stamp = 987_654_321_012
+    for frame in (contract.FRAME_OUTPUT, contract.FRAME_SPRING, contract.FRAME_LOAD_CELL):
+        data = cdr.encode_torque(stamp, -12.5, frame, (0.0, 3.25, 0.0))
+        assert _same(data, messages.make_torque(stamp, -12.5, frame, (0.0, 3.25, 0.0)))
+        assert cdr.decode_torque(data, frame) == (stamp, -12.5)
+    assert cdr.decode_torque(cdr.encode_torque(stamp, 1.0, contract.FRAME_SPRING)) is None
+    command = cdr.encode_motor_command(stamp, 0.75)
+    assert _same(command, messages.make_motor_command(stamp, 0.75))
+    assert cdr.decode_motor_command(command) == (stamp, 0.75)
+    assert cdr.decode_motor_command(cdr.encode_joint_state(
+        stamp, contract.JOINT_NAMES, (), (), (1.0, 2.0, 3.0))) is None
