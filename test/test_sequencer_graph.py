@@ -124,6 +124,30 @@ def test_graph_run_recorded_and_reproduced_offline(graph, tmp_path, experiment):
     assert np.ptp(offline) > 5.0  # a real response, not two flat lines
 
 
+def test_pendulum_inputs_act_at_their_stamps(graph, tmp_path):
+    """The sequencer publishes the pendulum's external torque and ground reaction
+    ``lookahead_periods`` (0.9 s) ahead; the plant must apply each at its own sample, as
+    the offline runner does.  Stance on the pendulum with Winter's ground reaction
+    tips the pendulum to its angle limit, so the run ends there, offline as in the graph:
+    until then the graph's output angle is the offline run's.  (Applied on arrival, the
+    inputs moved the pendulum 0.9 s early: 0.16 rad off 0.6 s into the plan.)"""
+    params = {'output_mode': 'pendulum', 'repetitions': 1, 'moment_scale': 0.2}
+    rc, result, seq = run_through_graph(graph, tmp_path, 'stance_torque_tracking', params)
+    bag = read_bag(result['bag'])
+    meta = RunMetadata.from_dict(bag.metadata)
+    assert meta.end_status == STATUS_ABORTED and 'pendulum angle' in meta.end_reason, \
+        seq.log()[-2000:]
+    record = resimulate(meta)
+    joints = bag.series(contract.TOPIC_JOINT_STATES)
+    k_graph = (joints.stamp_ns - meta['plan_start_ns']) // 1_000_000
+    inside = (k_graph >= 0) & (k_graph < len(record.t_s))
+    offline = record['output_angle_rad'][k_graph[inside]]
+    measured = joints.joint(contract.JOINT_OUTPUT)['position'][inside]
+    assert inside.sum() > 0.95 * len(record.t_s)
+    assert np.ptp(offline) > 0.2  # the pendulum swung
+    assert nrmse(measured, offline) < 0.02
+
+
 def test_interrupted_run_leaves_a_readable_bag(graph, tmp_path):
     params = {'n_sines': 3, 'f_min_hz': 2.0, 'n_cycles': 20, 'settling_s': 0.5}
     plan = build_plan('large_force_bandwidth', params)

@@ -62,6 +62,7 @@ from sea_msgs_py.node import (
     run_node,
 )
 from sea_msgs_py.params import ParamSchema, ParamSpec
+from sea_msgs_py.stamped import StampedBuffer
 from sea_plant_sim.params import SCHEMA as PLANT_SCHEMA
 from sea_plant_sim.params import available_profiles, load_profile
 from sea_plant_sim.plant import Plant
@@ -118,8 +119,13 @@ class PlantSimNode(Node):
         self._kick_s = values['kick_s']
         self._setpoint_v = 0.0
         self._enable = False
-        self._external_torque_nm = 0.0
-        self._grf_n = (0.0, 0.0)
+        # the pendulum's inputs, published ahead by the sequencer: each step uses the
+        # values stamped at or before its sample, as the offline runner does
+        # (pushed by the executor thread, read by the sampling thread in realtime: locked)
+        self._external_torque_nm = StampedBuffer()
+        self._grf_horizontal_n = StampedBuffer()
+        self._grf_vertical_n = StampedBuffer()
+        self._inputs_lock = threading.Lock()
         self._t0_wall_ns = self.get_clock().now().nanoseconds  # realtime stamps: ROS time
         self._last_advance = time.monotonic()
         self._sample = self.plant.sample()
@@ -129,13 +135,14 @@ class PlantSimNode(Node):
         self._truth_pub = self.create_publisher(JointState, contract.TOPIC_PLANT_TRUTH,
                                                 CONTROL_QOS)
         self._clock_pub = self.create_publisher(Clock, contract.TOPIC_CLOCK, CLOCK_QOS)
-        # taken as bytes, read by sea_msgs_py.cdr (1 µs, not rclpy's 25-35 µs)
+        # the per-period inputs taken as bytes, read by sea_msgs_py.cdr (1 µs, not rclpy's
+        # 25-35 µs); another layout is read in full
         self.create_subscription(JointState, contract.TOPIC_RAW_COMMAND, self._on_command,
                                  CONTROL_QOS, raw=True)
         self.create_subscription(WrenchStamped, contract.TOPIC_EXTERNAL_TORQUE,
-                                 self._on_external_torque, CONTROL_QOS)
+                                 self._on_external_torque, CONTROL_QOS, raw=True)
         self.create_subscription(WrenchStamped, contract.TOPIC_GROUND_REACTION,
-                                 self._on_ground_reaction, CONTROL_QOS)
+                                 self._on_ground_reaction, CONTROL_QOS, raw=True)
         wall = RosClock(clock_type=ClockType.STEADY_TIME)
         self.schedule: DeadlineSchedule | None = None
         self.answers = AnswerStats(self.period_ns)
@@ -232,10 +239,13 @@ class PlantSimNode(Node):
             time.sleep(0)
 
     def _step(self) -> None:
+        stamp = self._stamp_ns()  # of the sample the step starts from
+        with self._inputs_lock:
+            external = self._external_torque_nm.at(stamp)
+            grf_h, grf_v = self._grf_horizontal_n.at(stamp), self._grf_vertical_n.at(stamp)
         self._sample = self.plant.step(self._setpoint_v, self._enable,
-                                       external_torque_nm=self._external_torque_nm,
-                                       grf_horizontal_n=self._grf_n[0],
-                                       grf_vertical_n=self._grf_n[1])
+                                       external_torque_nm=external, grf_horizontal_n=grf_h,
+                                       grf_vertical_n=grf_v)
 
     def _publish_diagnostics(self) -> None:
         schedule = self.schedule
@@ -285,11 +295,18 @@ class PlantSimNode(Node):
             if rest == 0:
                 self.answers.answer(index, time.monotonic_ns())
 
-    def _on_external_torque(self, msg: WrenchStamped) -> None:
-        self._external_torque_nm = messages.read_torque(msg)
+    def _on_external_torque(self, data: bytes) -> None:
+        fast = cdr.decode_wrench_stamped(data, contract.FRAME_OUTPUT)  # the sequencer's
+        stamp, _, torque = fast if fast is not None else _wrench(data)
+        with self._inputs_lock:
+            self._external_torque_nm.push(stamp, torque[2])
 
-    def _on_ground_reaction(self, msg: WrenchStamped) -> None:
-        self._grf_n = (float(msg.wrench.force.x), float(msg.wrench.force.y))
+    def _on_ground_reaction(self, data: bytes) -> None:
+        fast = cdr.decode_wrench_stamped(data, contract.FRAME_OUTPUT)
+        stamp, force, _ = fast if fast is not None else _wrench(data)
+        with self._inputs_lock:
+            self._grf_horizontal_n.push(stamp, force[0])
+            self._grf_vertical_n.push(stamp, force[1])
 
     def _kick(self) -> None:
         if time.monotonic() - self._last_advance > self._kick_s:
@@ -316,6 +333,13 @@ class PlantSimNode(Node):
         if self.publish_truth:
             self._truth_pub.publish(cdr.encode_joint_state(
                 stamp, contract.PLANT_TRUTH_NAMES, self.plant.truth_vector().tolist()))
+
+
+def _wrench(data: bytes) -> tuple[int, tuple[float, ...], tuple[float, ...]]:
+    """``(stamp_ns, force, torque)`` of a WrenchStamped in any frame, read in full."""
+    msg = deserialize_message(data, WrenchStamped)
+    f, t = msg.wrench.force, msg.wrench.torque
+    return messages.stamp_ns(msg.header.stamp), (f.x, f.y, f.z), (t.x, t.y, t.z)
 
 
 def _tighten_timer_slack() -> None:
