@@ -41,7 +41,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import FluidPressure, JointState
 
 from sea_msgs_py import cdr, contract, messages
-from sea_msgs_py.node import CONTROL_QOS
+from sea_msgs_py.node import CONTROL_QOS, read_wrench
 
 
 def _object_period(pubs: dict, node: str) -> Callable[[int, float], None]:
@@ -163,10 +163,10 @@ def _inputs() -> list[tuple[str, type, bytes, Callable, Callable]]:
          lambda m: (messages.stamp_ns(m.header.stamp),
                     messages.read_raw(m, contract.RAW_COMMAND_CHANNELS))),
         ('controller', WrenchStamped, spring,
-         lambda d: cdr.decode_torque(d, contract.FRAME_SPRING),
+         lambda d: read_wrench(d, contract.FRAME_SPRING),
          lambda m: (messages.stamp_ns(m.header.stamp), messages.read_torque(m))),
         ('controller', WrenchStamped, reference,
-         cdr.decode_torque,
+         read_wrench,
          lambda m: (messages.stamp_ns(m.header.stamp), messages.read_torque(m))),
     ]
 

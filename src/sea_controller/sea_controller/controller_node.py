@@ -21,7 +21,6 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
-from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 from sea_controller.law import CONTROLLER_SCHEMA, TorqueController
@@ -33,6 +32,7 @@ from sea_msgs_py.node import (
     DescriptionPublisher,
     on_parameter_change,
     read_validated_parameters,
+    read_wrench,
     run_node,
 )
 from sea_msgs_py.params import ParamSchema, ParamSpec
@@ -40,14 +40,9 @@ from sea_msgs_py.stamped import StampedBuffer
 
 
 def _torque_of(data: bytes, frame_id: str) -> tuple[int, float]:
-    """``(stamp_ns, torque about z)`` of a WrenchStamped taken as bytes: its fixed layout
-    read by :mod:`sea_msgs_py.cdr` (1 µs, where rclpy takes a message object in about
-    30 µs), any other frame read in full."""
-    fast = cdr.decode_torque(data, frame_id)
-    if fast is not None:
-        return fast
-    msg = deserialize_message(data, WrenchStamped)
-    return messages.stamp_ns(msg.header.stamp), messages.read_torque(msg)
+    """``(stamp_ns, torque about z)`` of a WrenchStamped taken as bytes (:func:`read_wrench`)."""
+    stamp, _, torque = read_wrench(data, frame_id)
+    return stamp, torque[2]
 
 NODE_SCHEMA = ParamSchema([
     *CONTROLLER_SCHEMA,

@@ -8,9 +8,10 @@ message object costs about 14 µs to build and serialise; packing the same bytes
 with a cached :class:`struct.Struct` costs 0.4-1.3 µs.  The layouts follow the
 ROS 2 CDR rules (little endian, 4-byte encapsulation header, alignment counted
 from the end of that header, strings NUL-terminated with a length that includes
-the NUL, no element padding for empty sequences); the tests check every encoder
-byte for byte against rclpy's serialiser, and the bag's tests against rosbags'.
-No rclpy import: plain Python.
+the NUL, no element padding for empty sequences).  The bag's tests check every
+encoder byte for byte against rosbags' serialiser; ``test_cdr.py`` reads every field
+back through rclpy's (whose own bytes leave the padding uninitialised).  No rclpy
+import: plain Python.
 """
 
 from __future__ import annotations
@@ -192,13 +193,6 @@ def decode_wrench_stamped(data: bytes, frame_id: str = ''
         return None
     values = layout.unpack_from(data)
     return values[1] * NS_PER_S + values[2], values[4:7], values[7:10]
-
-
-def decode_torque(data: bytes, frame_id: str = contract.FRAME_OUTPUT
-                  ) -> tuple[int, float] | None:
-    """``(stamp_ns, torque about z)`` of a ``WrenchStamped`` in this frame, or None."""
-    fast = decode_wrench_stamped(data, frame_id)
-    return None if fast is None else (fast[0], fast[2][2])
 
 
 def decode_motor_command(data: bytes) -> tuple[int, float] | None:

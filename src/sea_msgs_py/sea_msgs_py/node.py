@@ -46,6 +46,7 @@ from typing import Any
 import rclpy
 import rclpy.executors
 import yaml
+from geometry_msgs.msg import WrenchStamped
 from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
@@ -57,10 +58,11 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from rclpy.subscription import Subscription
 from std_msgs.msg import String
 
-from sea_msgs_py import contract
+from sea_msgs_py import cdr, contract, messages
 from sea_msgs_py.params import ParameterError, ParamSchema, ParamSpec
 
 CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=contract.QOS_DEPTH_CONTROL,
@@ -79,6 +81,20 @@ CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=contract.QOS_DEPTH
 
 # Parameters every rclpy node may carry that are not ours to validate.
 ROS_BUILTIN_PARAMETERS = ('use_sim_time', 'start_type_description_service')
+
+
+def read_wrench(data: bytes, frame_id: str = contract.FRAME_OUTPUT
+                ) -> tuple[int, tuple[float, ...], tuple[float, ...]]:
+    """``(stamp_ns, force_xyz, torque_xyz)`` of a WrenchStamped taken as bytes (a raw
+    subscription): read by :mod:`sea_msgs_py.cdr` in about 1 µs when it is in
+    ``frame_id``, where rclpy takes a message object in about 30 µs; in any other frame
+    deserialised and read in full."""
+    fast = cdr.decode_wrench_stamped(data, frame_id)
+    if fast is not None:
+        return fast
+    msg = deserialize_message(data, WrenchStamped)
+    f, t = msg.wrench.force, msg.wrench.torque
+    return messages.stamp_ns(msg.header.stamp), (f.x, f.y, f.z), (t.x, t.y, t.z)
 
 
 def builtin(name: str) -> bool:

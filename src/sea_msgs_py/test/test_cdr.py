@@ -16,6 +16,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from sea_msgs_py import cdr, contract, messages
+from sea_msgs_py.node import read_wrench
 
 
 def _text(rng: random.Random, n_max: int) -> str:
@@ -106,13 +107,20 @@ def test_decoders_read_rclpys_bytes_and_refuse_another_layout():
 
 def test_the_contracts_torque_and_motor_command_as_the_message_helpers_build_them():
     """encode_torque / encode_motor_command carry what make_torque / make_motor_command
-    build, and decode_torque / decode_motor_command read them back."""
+    build; decode_wrench_stamped / decode_motor_command read them back, and read_wrench
+    reads a wrench in any frame (the fast path or rclpy's)."""
     stamp = 987_654_321_012
     for frame in (contract.FRAME_OUTPUT, contract.FRAME_SPRING, contract.FRAME_LOAD_CELL):
         data = cdr.encode_torque(stamp, -12.5, frame, (0.0, 3.25, 0.0))
         assert _same(data, messages.make_torque(stamp, -12.5, frame, (0.0, 3.25, 0.0)))
-        assert cdr.decode_torque(data, frame) == (stamp, -12.5)
-    assert cdr.decode_torque(cdr.encode_torque(stamp, 1.0, contract.FRAME_SPRING)) is None
+        assert cdr.decode_wrench_stamped(data, frame) == \
+            (stamp, (0.0, 3.25, 0.0), (0.0, 0.0, -12.5))
+        assert read_wrench(data, frame) == (stamp, (0.0, 3.25, 0.0), (0.0, 0.0, -12.5))
+    spring = cdr.encode_torque(stamp, 1.0, contract.FRAME_SPRING)
+    assert cdr.decode_wrench_stamped(spring, contract.FRAME_OUTPUT) is None
+    assert read_wrench(spring) == (stamp, (0.0, 0.0, 0.0), (0.0, 0.0, 1.0))  # read in full
+    assert read_wrench(serialize_message(messages.make_torque(stamp, 2.0, 'other'))) == \
+        (stamp, (0.0, 0.0, 0.0), (0.0, 0.0, 2.0))
     command = cdr.encode_motor_command(stamp, 0.75)
     assert _same(command, messages.make_motor_command(stamp, 0.75))
     assert cdr.decode_motor_command(command) == (stamp, 0.75)

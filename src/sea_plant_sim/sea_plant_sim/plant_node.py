@@ -59,6 +59,7 @@ from sea_msgs_py.node import (
     DescriptionPublisher,
     declare_parameters,
     read_validated_parameters,
+    read_wrench,
     run_node,
 )
 from sea_msgs_py.params import ParamSchema, ParamSpec
@@ -296,14 +297,12 @@ class PlantSimNode(Node):
                 self.answers.answer(index, time.monotonic_ns())
 
     def _on_external_torque(self, data: bytes) -> None:
-        fast = cdr.decode_wrench_stamped(data, contract.FRAME_OUTPUT)  # the sequencer's
-        stamp, _, torque = fast if fast is not None else _wrench(data)
+        stamp, _, torque = read_wrench(data)  # the sequencer's frame: the fast path
         with self._inputs_lock:
             self._external_torque_nm.push(stamp, torque[2])
 
     def _on_ground_reaction(self, data: bytes) -> None:
-        fast = cdr.decode_wrench_stamped(data, contract.FRAME_OUTPUT)
-        stamp, force, _ = fast if fast is not None else _wrench(data)
+        stamp, force, _ = read_wrench(data)
         with self._inputs_lock:
             self._grf_horizontal_n.push(stamp, force[0])
             self._grf_vertical_n.push(stamp, force[1])
@@ -333,13 +332,6 @@ class PlantSimNode(Node):
         if self.publish_truth:
             self._truth_pub.publish(cdr.encode_joint_state(
                 stamp, contract.PLANT_TRUTH_NAMES, self.plant.truth_vector().tolist()))
-
-
-def _wrench(data: bytes) -> tuple[int, tuple[float, ...], tuple[float, ...]]:
-    """``(stamp_ns, force, torque)`` of a WrenchStamped in any frame, read in full."""
-    msg = deserialize_message(data, WrenchStamped)
-    f, t = msg.wrench.force, msg.wrench.torque
-    return messages.stamp_ns(msg.header.stamp), (f.x, f.y, f.z), (t.x, t.y, t.z)
 
 
 def _tighten_timer_slack() -> None:
